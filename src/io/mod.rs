@@ -1,0 +1,50 @@
+//! File formats: PNG images (8-bit RGB, 16-bit depth, masks), single-channel float EXR
+//! maps, PLY and OBJ meshes and clouds, and atomic writes.
+//!
+//! Every writer in ra6d goes through [`write_atomic`]: the bytes go to a temporary file
+//! in the destination's directory, which is renamed over the destination only when
+//! everything was written, so that a killed run never leaves a partial output.
+
+pub mod exr;
+pub mod mesh;
+pub mod ply;
+pub mod png;
+
+use crate::error::{Error, Result};
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+/// Writes a file atomically: `fill` writes into a temporary file beside `path`, which
+/// then replaces `path`. Parent directories are created. On any error the temporary
+/// file is removed and `path` is left as it was.
+pub fn write_atomic<F>(path: &Path, fill: F) -> Result<()>
+where
+    F: FnOnce(&mut dyn Write) -> Result<()>,
+{
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let tmp = tempfile::Builder::new()
+        .prefix(".ra6d-tmp-")
+        .tempfile_in(&dir)
+        .map_err(|e| Error::io(&dir, e))?;
+    {
+        let mut w = BufWriter::new(tmp.as_file());
+        fill(&mut w)?;
+        w.flush().map_err(|e| Error::io(path, e))?;
+    }
+    tmp.persist(path).map_err(|e| Error::io(path, e.error))?;
+    Ok(())
+}
+
+/// Writes `bytes` to `path` atomically (see [`write_atomic`]).
+pub fn write_bytes_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_atomic(path, |w| w.write_all(bytes).map_err(|e| Error::io(path, e)))
+}
+
+/// Reads a whole file, naming it in the error.
+pub fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|e| Error::io(path, e))
+}

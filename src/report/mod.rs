@@ -1,0 +1,439 @@
+//! Tables from eval summaries: the paper's comparison (Table 1), ablation (Table 3) and
+//! timing (Table 2) tables, rendered as aligned text, Markdown, LaTeX or CSV.
+//!
+//! Compute, then render: [`Table`] holds cells; [`Table::render`] formats them.
+
+use crate::metrics::eval::EvalSummary;
+use serde_json::Value;
+
+/// Output format of a table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TableFormat {
+    /// Aligned plain text for a terminal.
+    Text,
+    /// GitHub-flavoured Markdown.
+    Markdown,
+    /// LaTeX `tabular` with booktabs rules.
+    Latex,
+    /// CSV.
+    Csv,
+}
+
+/// Column alignment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Align {
+    /// Text columns.
+    Left,
+    /// Numbers.
+    Right,
+    /// Marks.
+    Center,
+}
+
+/// A cell: displayed text, and the value CSV should carry when it differs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cell {
+    /// What text formats show.
+    pub text: String,
+    /// What CSV writes (for example `true` for a ✓).
+    pub csv: Option<String>,
+}
+
+impl From<String> for Cell {
+    fn from(text: String) -> Self {
+        Cell { text, csv: None }
+    }
+}
+
+impl From<&str> for Cell {
+    fn from(text: &str) -> Self {
+        Cell::from(text.to_string())
+    }
+}
+
+/// A table of cells with a header row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table {
+    /// Column titles.
+    pub header: Vec<String>,
+    /// Alignment of each column.
+    pub align: Vec<Align>,
+    /// Rows of cells, each as long as the header.
+    pub rows: Vec<Vec<Cell>>,
+}
+
+/// A dash for a missing value (en dash, as in the paper).
+pub const MISSING: &str = "–";
+/// A check mark for an enabled variant flag.
+pub const CHECK: &str = "✓";
+
+/// The stages of a timing table, in pipeline order.
+pub const TIMING_STAGES: [&str; 6] = ["dehaze", "agp", "network", "voting", "fit", "total"];
+
+/// Which paper table to build.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TableKind {
+    /// Rows method × condition, columns objects + mean (accuracy %).
+    Comparison,
+    /// Rows variants, ✓/– per flag, mean accuracy %.
+    Ablation,
+    /// Rows methods, per-stage milliseconds.
+    Timing,
+}
+
+fn meta_str(s: &EvalSummary, key: &str) -> Option<String> {
+    s.metadata
+        .as_ref()
+        .and_then(|m| m.get(key))
+        .and_then(Value::as_str)
+        .map(str::to_string)
+}
+
+/// The method label of a summary: sidecar `method`, else the predictions file stem.
+pub fn method_label(s: &EvalSummary) -> String {
+    meta_str(s, "method").unwrap_or_else(|| {
+        std::path::Path::new(&s.predictions)
+            .file_stem()
+            .and_then(|n| n.to_str())
+            .unwrap_or(&s.predictions)
+            .to_string()
+    })
+}
+
+/// The condition of a summary: sidecar `condition`, else –.
+pub fn condition_label(s: &EvalSummary) -> String {
+    meta_str(s, "condition").unwrap_or_else(|| MISSING.to_string())
+}
+
+fn pct(v: f64) -> Cell {
+    Cell::from(format!("{:.1}", v * 100.0))
+}
+
+/// Builds the table of `kind` from summaries.
+pub fn build(kind: TableKind, summaries: &[EvalSummary]) -> Table {
+    match kind {
+        TableKind::Comparison => comparison(summaries),
+        TableKind::Ablation => ablation(summaries),
+        TableKind::Timing => timing(summaries),
+    }
+}
+
+fn comparison(summaries: &[EvalSummary]) -> Table {
+    let mut objects: Vec<String> = Vec::new();
+    for s in summaries {
+        for o in &s.objects {
+            if !objects.contains(&o.name) {
+                objects.push(o.name.clone());
+            }
+        }
+    }
+    let mut header = vec!["condition".to_string(), "method".to_string()];
+    header.extend(objects.iter().cloned());
+    header.push("mean".into());
+    let mut align = vec![Align::Left, Align::Left];
+    align.extend(std::iter::repeat_n(Align::Right, objects.len() + 1));
+    let rows = summaries
+        .iter()
+        .map(|s| {
+            let mut row: Vec<Cell> = vec![condition_label(s).into(), method_label(s).into()];
+            for name in &objects {
+                row.push(
+                    s.objects
+                        .iter()
+                        .find(|o| &o.name == name)
+                        .map_or_else(|| Cell::from(MISSING), |o| pct(o.accuracy)),
+                );
+            }
+            row.push(pct(s.mean_accuracy));
+            row
+        })
+        .collect();
+    Table { header, align, rows }
+}
+
+fn object_keys(summaries: &[EvalSummary], field: &str, preferred: &[&str]) -> Vec<String> {
+    let mut keys: Vec<String> = Vec::new();
+    for p in preferred {
+        if summaries.iter().any(|s| meta_obj(s, field).is_some_and(|m| m.contains_key(*p))) {
+            keys.push(p.to_string());
+        }
+    }
+    for s in summaries {
+        if let Some(m) = meta_obj(s, field) {
+            for k in m.keys() {
+                if !keys.contains(k) {
+                    keys.push(k.clone());
+                }
+            }
+        }
+    }
+    keys
+}
+
+fn meta_obj<'a>(s: &'a EvalSummary, field: &str) -> Option<&'a serde_json::Map<String, Value>> {
+    s.metadata.as_ref()?.get(field)?.as_object()
+}
+
+fn ablation(summaries: &[EvalSummary]) -> Table {
+    let flags = object_keys(summaries, "variant", &["dehaze", "attention", "kp_loss", "distill"]);
+    let mut header = vec!["method".to_string()];
+    header.extend(flags.iter().cloned());
+    header.push("mean".into());
+    let mut align = vec![Align::Left];
+    align.extend(std::iter::repeat_n(Align::Center, flags.len()));
+    align.push(Align::Right);
+    let rows = summaries
+        .iter()
+        .map(|s| {
+            let mut row: Vec<Cell> = vec![method_label(s).into()];
+            for f in &flags {
+                let on = meta_obj(s, "variant").and_then(|m| m.get(f)).and_then(Value::as_bool);
+                row.push(Cell {
+                    text: if on == Some(true) { CHECK } else { MISSING }.to_string(),
+                    csv: Some(on.map_or(String::new(), |b| b.to_string())),
+                });
+            }
+            row.push(pct(s.mean_accuracy));
+            row
+        })
+        .collect();
+    Table { header, align, rows }
+}
+
+fn timing(summaries: &[EvalSummary]) -> Table {
+    let stages = object_keys(summaries, "timing_ms", &TIMING_STAGES);
+    let mut header = vec!["method".to_string()];
+    header.extend(stages.iter().map(|s| format!("{s}_ms")));
+    let mut align = vec![Align::Left];
+    align.extend(std::iter::repeat_n(Align::Right, stages.len()));
+    let rows = summaries
+        .iter()
+        .map(|s| {
+            let mut row: Vec<Cell> = vec![method_label(s).into()];
+            for st in &stages {
+                let v = meta_obj(s, "timing_ms").and_then(|m| m.get(st)).and_then(Value::as_f64);
+                row.push(v.map_or_else(|| Cell::from(MISSING), |v| Cell::from(format!("{v:.1}"))));
+            }
+            row
+        })
+        .collect();
+    Table { header, align, rows }
+}
+
+fn latex_escape(s: &str) -> String {
+    let mut out = String::new();
+    for ch in s.chars() {
+        match ch {
+            '\\' => out.push_str("\\textbackslash{}"),
+            '&' | '%' | '$' | '#' | '_' | '{' | '}' => {
+                out.push('\\');
+                out.push(ch);
+            }
+            '~' => out.push_str("\\textasciitilde{}"),
+            '^' => out.push_str("\\textasciicircum{}"),
+            '✓' => out.push_str("\\checkmark"),
+            '–' => out.push_str("--"),
+            _ => out.push(ch),
+        }
+    }
+    out
+}
+
+fn pad(s: &str, width: usize, align: Align) -> String {
+    let n = s.chars().count();
+    let fill = width.saturating_sub(n);
+    match align {
+        Align::Left => format!("{s}{}", " ".repeat(fill)),
+        Align::Right => format!("{}{s}", " ".repeat(fill)),
+        Align::Center => {
+            let l = fill / 2;
+            format!("{}{s}{}", " ".repeat(l), " ".repeat(fill - l))
+        }
+    }
+}
+
+impl Table {
+    /// Renders the table.
+    pub fn render(&self, format: TableFormat) -> String {
+        match format {
+            TableFormat::Text => self.text(),
+            TableFormat::Markdown => self.markdown(),
+            TableFormat::Latex => self.latex(),
+            TableFormat::Csv => self.csv(),
+        }
+    }
+
+    fn widths(&self) -> Vec<usize> {
+        (0..self.header.len())
+            .map(|c| {
+                self.rows
+                    .iter()
+                    .map(|r| r[c].text.chars().count())
+                    .chain(std::iter::once(self.header[c].chars().count()))
+                    .max()
+                    .unwrap_or(0)
+            })
+            .collect()
+    }
+
+    fn text(&self) -> String {
+        let w = self.widths();
+        let line = |cells: Vec<&str>| {
+            let parts: Vec<String> = cells
+                .iter()
+                .enumerate()
+                .map(|(c, s)| pad(s, w[c], self.align[c]))
+                .collect();
+            parts.join("  ").trim_end().to_string() + "\n"
+        };
+        let mut out = line(self.header.iter().map(String::as_str).collect());
+        for r in &self.rows {
+            out.push_str(&line(r.iter().map(|c| c.text.as_str()).collect()));
+        }
+        out
+    }
+
+    fn markdown(&self) -> String {
+        let w: Vec<usize> = self.widths().into_iter().map(|x| x.max(3)).collect();
+        let row = |cells: Vec<&str>| {
+            let parts: Vec<String> = cells
+                .iter()
+                .enumerate()
+                .map(|(c, s)| pad(s, w[c], self.align[c]))
+                .collect();
+            format!("| {} |\n", parts.join(" | "))
+        };
+        let mut out = row(self.header.iter().map(String::as_str).collect());
+        let seps: Vec<String> = self
+            .align
+            .iter()
+            .zip(&w)
+            .map(|(a, &n)| match a {
+                Align::Left => "-".repeat(n),
+                Align::Right => format!("{}:", "-".repeat(n - 1)),
+                Align::Center => format!(":{}:", "-".repeat(n - 2)),
+            })
+            .collect();
+        out.push_str(&format!("| {} |\n", seps.join(" | ")));
+        for r in &self.rows {
+            out.push_str(&row(r.iter().map(|c| c.text.as_str()).collect()));
+        }
+        out
+    }
+
+    fn latex(&self) -> String {
+        let spec: String = self
+            .align
+            .iter()
+            .map(|a| match a {
+                Align::Left => 'l',
+                Align::Right => 'r',
+                Align::Center => 'c',
+            })
+            .collect();
+        let mut out = format!("\\begin{{tabular}}{{{spec}}}\n\\toprule\n");
+        let head: Vec<String> = self.header.iter().map(|h| latex_escape(h)).collect();
+        out.push_str(&format!("{} \\\\\n\\midrule\n", head.join(" & ")));
+        for r in &self.rows {
+            let cells: Vec<String> = r.iter().map(|c| latex_escape(&c.text)).collect();
+            out.push_str(&format!("{} \\\\\n", cells.join(" & ")));
+        }
+        out.push_str("\\bottomrule\n\\end{tabular}\n");
+        out
+    }
+
+    fn csv(&self) -> String {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        let mut records: Vec<Vec<String>> = vec![self.header.clone()];
+        for r in &self.rows {
+            records.push(
+                r.iter()
+                    .map(|c| match (&c.csv, c.text.as_str()) {
+                        (Some(v), _) => v.clone(),
+                        (None, MISSING) => String::new(),
+                        (None, t) => t.to_string(),
+                    })
+                    .collect(),
+            );
+        }
+        for rec in records {
+            // Writing to a Vec cannot fail.
+            let _ = w.write_record(&rec);
+        }
+        String::from_utf8(w.into_inner().unwrap_or_default()).unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::eval::ObjectSummary;
+    use crate::metrics::Metric;
+
+    fn summary(method: &str, cond: &str, accs: &[(&str, f64)], dehaze: bool) -> EvalSummary {
+        let objects: Vec<ObjectSummary> = accs
+            .iter()
+            .enumerate()
+            .map(|(i, (n, a))| ObjectSummary {
+                name: n.to_string(),
+                obj_id: i as u32,
+                metric: Metric::Add,
+                n: 10,
+                correct: (a * 10.0) as usize,
+                accuracy: *a,
+                auc: 0.5,
+                missing: 0,
+                diameter_mm: 100.0,
+            })
+            .collect();
+        let mean = accs.iter().map(|a| a.1).sum::<f64>() / accs.len() as f64;
+        let meta = serde_json::json!({"method": method, "condition": cond,
+            "variant": {"dehaze": dehaze, "distill": true},
+            "timing_ms": {"network": 12.25, "total": 20.0}});
+        EvalSummary {
+            schema_version: 1,
+            predictions: format!("{method}.csv"),
+            split: "test".into(),
+            threshold: 0.1,
+            objects,
+            mean_accuracy: mean,
+            metadata: meta.as_object().cloned(),
+        }
+    }
+
+    #[test]
+    fn comparison_markdown() {
+        let s = vec![
+            summary("FFB6D", "aerosol", &[("cat", 0.595), ("glue", 0.287)], false),
+            summary("RA6D", "aerosol", &[("cat", 0.809)], true),
+        ];
+        let md = build(TableKind::Comparison, &s).render(TableFormat::Markdown);
+        let expected = "\
+| condition | method |  cat | glue | mean |
+| --------- | ------ | ---: | ---: | ---: |
+| aerosol   | FFB6D  | 59.5 | 28.7 | 44.1 |
+| aerosol   | RA6D   | 80.9 |    – | 80.9 |
+";
+        assert_eq!(md, expected);
+    }
+
+    #[test]
+    fn ablation_marks_and_latex() {
+        let s = vec![summary("full", "aerosol", &[("cat", 0.5)], true), summary("no dehaze", "aerosol", &[("cat", 0.25)], false)];
+        let t = build(TableKind::Ablation, &s);
+        assert_eq!(t.header, vec!["method", "dehaze", "distill", "mean"]);
+        let tex = t.render(TableFormat::Latex);
+        assert!(tex.contains("full & \\checkmark & \\checkmark & 50.0 \\\\"), "{tex}");
+        assert!(tex.contains("no dehaze & -- & \\checkmark & 25.0 \\\\"), "{tex}");
+        let csv = t.render(TableFormat::Csv);
+        assert!(csv.contains("no dehaze,false,true,25.0"), "{csv}");
+    }
+
+    #[test]
+    fn timing_columns_in_stage_order() {
+        let s = vec![summary("RA6D", "aerosol", &[("cat", 0.5)], true)];
+        let t = build(TableKind::Timing, &s);
+        assert_eq!(t.header, vec!["method", "network_ms", "total_ms"]);
+        assert_eq!(t.render(TableFormat::Csv), "method,network_ms,total_ms\nRA6D,12.2,20.0\n");
+    }
+}
