@@ -41,7 +41,10 @@ impl Intrinsics {
     /// size is given) the principal point inside the image. The error says what is wrong.
     pub fn from_cam_k(k: &[f64], size: Option<crate::image::ImageSize>) -> Result<Self, String> {
         if k.len() != 9 {
-            return Err(format!("expected 9 numbers (row-major 3x3), got {}", k.len()));
+            return Err(format!(
+                "expected 9 numbers (row-major 3x3), got {}",
+                k.len()
+            ));
         }
         if k.iter().any(|v| !v.is_finite()) {
             return Err("contains a non-finite value".into());
@@ -144,6 +147,8 @@ mod tests {
         assert!(Intrinsics::from_cam_k(&k, None).is_err());
         let small = crate::image::ImageSize::new(100, 100);
         assert!(Intrinsics::from_cam_k(&LM_K, Some(small)).is_err());
-        assert!(Intrinsics::from_cam_k(&LM_K, Some(crate::image::ImageSize::new(640, 480))).is_ok());
+        assert!(
+            Intrinsics::from_cam_k(&LM_K, Some(crate::image::ImageSize::new(640, 480))).is_ok()
+        );
     }
 }

@@ -56,7 +56,11 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 impl Error {
     /// An [`Error::Invalid`] for `path`, `field` and `message`.
-    pub fn invalid(path: impl AsRef<Path>, field: impl Into<String>, message: impl Into<String>) -> Self {
+    pub fn invalid(
+        path: impl AsRef<Path>,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
         Error::Invalid {
             path: path.as_ref().to_path_buf(),
             field: field.into(),

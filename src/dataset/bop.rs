@@ -167,7 +167,11 @@ pub fn read_id_map<T: DeserializeOwned>(path: &Path) -> Result<BTreeMap<u32, T>>
     let mut out = BTreeMap::new();
     for (k, v) in raw {
         let id: u32 = k.trim().parse().map_err(|_| {
-            Error::invalid(path, format!("key \"{k}\""), "expected a non-negative integer id")
+            Error::invalid(
+                path,
+                format!("key \"{k}\""),
+                "expected a non-negative integer id",
+            )
         })?;
         out.insert(id, v);
     }
@@ -292,10 +296,16 @@ mod tests {
         assert!(text.starts_with("{\n  \"3\": [{\"cam_R_m2c\""), "{text}");
         assert_eq!(read_scene_gt(&p).unwrap(), map);
 
-        std::fs::write(&p, r#"{"0": [{"obj_id": 1, "cam_R_m2c": [1,0,0,0,1,0,0,0], "cam_t_m2c": [0,0,1]}]}"#)
-            .unwrap();
+        std::fs::write(
+            &p,
+            r#"{"0": [{"obj_id": 1, "cam_R_m2c": [1,0,0,0,1,0,0,0], "cam_t_m2c": [0,0,1]}]}"#,
+        )
+        .unwrap();
         let e = read_scene_gt(&p).unwrap_err().to_string();
-        assert!(e.contains("scene_gt.json") && e.contains("\"0\"[0].cam_R_m2c"), "{e}");
+        assert!(
+            e.contains("scene_gt.json") && e.contains("\"0\"[0].cam_R_m2c"),
+            "{e}"
+        );
 
         std::fs::write(&p, "not json").unwrap();
         let e = read_scene_gt(&p).unwrap_err().to_string();

@@ -73,7 +73,13 @@ impl Scene {
             .file_name()
             .and_then(|n| n.to_str())
             .and_then(|n| n.parse::<u32>().ok())
-            .ok_or_else(|| Error::invalid(dir, "scene folder", "the folder name must be a numeric scene id"))?;
+            .ok_or_else(|| {
+                Error::invalid(
+                    dir,
+                    "scene folder",
+                    "the folder name must be a numeric scene id",
+                )
+            })?;
         let layout = if dir.join("clean").is_dir() || dir.join("aerosol").is_dir() {
             SceneLayout::Paired
         } else {
@@ -135,7 +141,9 @@ impl Scene {
 
     /// The 16-bit depth frame of `im_id`.
     pub fn depth_path(&self, cond: Condition, im_id: u32) -> PathBuf {
-        self.half(cond).join("depth").join(format!("{im_id:06}.png"))
+        self.half(cond)
+            .join("depth")
+            .join(format!("{im_id:06}.png"))
     }
 
     /// The `mask_visib` folder.
@@ -150,12 +158,16 @@ impl Scene {
 
     /// The attention map of `im_id` (derived, aerosol half).
     pub fn attention_path(&self, im_id: u32) -> PathBuf {
-        self.half(Condition::Aerosol).join("attention").join(format!("{im_id:06}.exr"))
+        self.half(Condition::Aerosol)
+            .join("attention")
+            .join(format!("{im_id:06}.exr"))
     }
 
     /// The restored (dehazed) colour frame of `im_id` (derived, aerosol half).
     pub fn restored_path(&self, im_id: u32) -> PathBuf {
-        self.half(Condition::Aerosol).join("restored").join(format!("{im_id:06}.png"))
+        self.half(Condition::Aerosol)
+            .join("restored")
+            .join(format!("{im_id:06}.png"))
     }
 
     /// The AGP of `im_id` (derived).
@@ -165,7 +177,9 @@ impl Scene {
 
     /// The clean 9-D cloud of `im_id` (derived).
     pub fn clean_cloud_path(&self, im_id: u32) -> PathBuf {
-        self.half(Condition::Clean).join("cloud").join(format!("{im_id:06}.ply"))
+        self.half(Condition::Clean)
+            .join("cloud")
+            .join(format!("{im_id:06}.ply"))
     }
 }
 
@@ -254,7 +268,10 @@ impl Dataset {
                         return Err(Error::invalid(
                             self.models_info_path(),
                             "--objects",
-                            format!("unknown object \"{item}\"; known objects: {}", known.join(", ")),
+                            format!(
+                                "unknown object \"{item}\"; known objects: {}",
+                                known.join(", ")
+                            ),
                         ));
                     }
                 },
@@ -294,7 +311,10 @@ impl Dataset {
                 format!("split folder \"{split}\" not found"),
             ));
         }
-        list_scene_dirs(&dir)?.iter().map(|d| Scene::open(d)).collect()
+        list_scene_dirs(&dir)?
+            .iter()
+            .map(|d| Scene::open(d))
+            .collect()
     }
 }
 

@@ -128,7 +128,9 @@ pub fn read_estimates(path: &Path, rotations: RotationCheck) -> Result<EstimateS
                     return Err(Error::invalid(
                         path,
                         format!("line {line}, column R"),
-                        format!("{what}; pass --fix-rotations to replace it by the nearest rotation"),
+                        format!(
+                            "{what}; pass --fix-rotations to replace it by the nearest rotation"
+                        ),
                     ))
                 }
                 RotationCheck::Repair => {
@@ -156,7 +158,12 @@ pub fn read_estimates(path: &Path, rotations: RotationCheck) -> Result<EstimateS
 pub fn estimates_to_csv(estimates: &[Estimate]) -> String {
     let mut s = String::from("scene_id,im_id,obj_id,score,R,t,time\n");
     for e in estimates {
-        let r: Vec<String> = e.pose.r_row_major().iter().map(|v| format!("{v}")).collect();
+        let r: Vec<String> = e
+            .pose
+            .r_row_major()
+            .iter()
+            .map(|v| format!("{v}"))
+            .collect();
         let t: Vec<String> = e.pose.t.iter().map(|v| format!("{v}")).collect();
         s.push_str(&format!(
             "{},{},{},{},{},{},{}\n",
@@ -231,14 +238,19 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("bad.csv");
         std::fs::write(&p, body).unwrap();
-        read_estimates(&p, RotationCheck::Strict).unwrap_err().to_string()
+        read_estimates(&p, RotationCheck::Strict)
+            .unwrap_err()
+            .to_string()
     }
 
     #[test]
     fn bad_rows_name_line_and_column() {
         let h = "scene_id,im_id,obj_id,score,R,t,time\n";
         let e = err_of("scene_id,im_id,obj_id,score,R,time\n1,0,6,1,1 0 0 0 1 0 0 0 1,-1\n");
-        assert!(e.contains("bad.csv") && e.contains("missing column \"t\""), "{e}");
+        assert!(
+            e.contains("bad.csv") && e.contains("missing column \"t\""),
+            "{e}"
+        );
         let e = err_of(&format!("{h}1,x,6,1,1 0 0 0 1 0 0 0 1,0 0 1,-1\n"));
         assert!(e.contains("line 2, column im_id"), "{e}");
         let e = err_of(&format!("{h}1,0,6,1,1 0 0 0 1 0 0 0,0 0 1,-1\n"));
@@ -251,7 +263,11 @@ mod tests {
     fn repair_replaces_bad_rotation_with_warning() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("r.csv");
-        std::fs::write(&p, "scene_id,im_id,obj_id,score,R,t,time\n1,0,6,1,1.01 0 0 0 1 0 0 0 1,0 0 1,-1\n").unwrap();
+        std::fs::write(
+            &p,
+            "scene_id,im_id,obj_id,score,R,t,time\n1,0,6,1,1.01 0 0 0 1 0 0 0 1,0 0 1,-1\n",
+        )
+        .unwrap();
         let s = read_estimates(&p, RotationCheck::Repair).unwrap();
         assert_eq!(s.warnings.len(), 1);
         assert!(s.estimates[0].pose.is_rotation());

@@ -79,7 +79,10 @@ pub fn validate(root: &Path, progress: &dyn Progress) -> Result<Vec<Problem>> {
 
     let splits = ds.splits()?;
     if splits.is_empty() {
-        problems.push(problem(root, "no split folder with scenes (expected e.g. test/000001/)"));
+        problems.push(problem(
+            root,
+            "no split folder with scenes (expected e.g. test/000001/)",
+        ));
     }
     let mut frames = Vec::new();
     for split in &splits {
@@ -196,7 +199,10 @@ fn check_scene(
         for (id, list) in gts {
             if let Some(c) = &cameras {
                 if !c.contains_key(id) {
-                    out.push(problem(&cam_path, format!("no entry for image {id}, which scene_gt.json lists")));
+                    out.push(problem(
+                        &cam_path,
+                        format!("no entry for image {id}, which scene_gt.json lists"),
+                    ));
                 }
             }
             for (k, g) in list.iter().enumerate() {
@@ -205,7 +211,11 @@ fn check_scene(
                         let known: Vec<String> = m.keys().map(u32::to_string).collect();
                         out.push(problem(
                             &gt_path,
-                            format!("\"{id}\"[{k}].obj_id: unknown object {} (models_info.json has {})", g.obj_id, known.join(", ")),
+                            format!(
+                                "\"{id}\"[{k}].obj_id: unknown object {} (models_info.json has {})",
+                                g.obj_id,
+                                known.join(", ")
+                            ),
                         ));
                     }
                 }
@@ -231,7 +241,10 @@ fn check_scene(
         ids.extend(g.keys());
     }
     if scene.conditions().is_empty() {
-        out.push(problem(&scene.dir, "paired scene without clean/ or aerosol/ frames"));
+        out.push(problem(
+            &scene.dir,
+            "paired scene without clean/ or aerosol/ frames",
+        ));
     }
     for id in ids {
         frames.push(FrameCheck {
@@ -244,9 +257,17 @@ fn check_scene(
     out
 }
 
-fn check_image(path: &Path, want: &[PixelKind], what: &str, out: &mut Vec<Problem>) -> Option<ImageSize> {
+fn check_image(
+    path: &Path,
+    want: &[PixelKind],
+    what: &str,
+    out: &mut Vec<Problem>,
+) -> Option<ImageSize> {
     if !path.exists() {
-        out.push(problem(path, format!("missing {what} (the image id is listed in the scene's JSON files)")));
+        out.push(problem(
+            path,
+            format!("missing {what} (the image id is listed in the scene's JSON files)"),
+        ));
         return None;
     }
     match png::read_any(path) {
@@ -259,7 +280,11 @@ fn check_image(path: &Path, want: &[PixelKind], what: &str, out: &mut Vec<Proble
                 let expected: Vec<&str> = want.iter().map(PixelKind::describe).collect();
                 out.push(problem(
                     path,
-                    format!("{what} is {}, expected {}", kind.describe(), expected.join(" or ")),
+                    format!(
+                        "{what} is {}, expected {}",
+                        kind.describe(),
+                        expected.join(" or ")
+                    ),
                 ));
             }
             Some(size)
@@ -272,11 +297,21 @@ fn check_frame(f: &FrameCheck) -> Vec<Problem> {
     let mut sizes: Vec<(PathBuf, ImageSize)> = Vec::new();
     for cond in f.scene.conditions() {
         let rgb = f.scene.rgb_path(cond, f.im_id);
-        if let Some(s) = check_image(&rgb, &[PixelKind::Rgb8, PixelKind::Rgba8], &format!("{cond} RGB frame"), &mut out) {
+        if let Some(s) = check_image(
+            &rgb,
+            &[PixelKind::Rgb8, PixelKind::Rgba8],
+            &format!("{cond} RGB frame"),
+            &mut out,
+        ) {
             sizes.push((rgb, s));
         }
         let depth = f.scene.depth_path(cond, f.im_id);
-        if let Some(s) = check_image(&depth, &[PixelKind::Gray16], &format!("{cond} depth frame"), &mut out) {
+        if let Some(s) = check_image(
+            &depth,
+            &[PixelKind::Gray16],
+            &format!("{cond} depth frame"),
+            &mut out,
+        ) {
             sizes.push((depth, s));
         }
     }
@@ -291,13 +326,22 @@ fn check_frame(f: &FrameCheck) -> Vec<Problem> {
     if let Some((first, s0)) = sizes.first() {
         for (p, s) in &sizes[1..] {
             if s != s0 {
-                out.push(problem(p, format!("size {s} differs from {} ({s0}) of the same frame", first.display())));
+                out.push(problem(
+                    p,
+                    format!(
+                        "size {s} differs from {} ({s0}) of the same frame",
+                        first.display()
+                    ),
+                ));
             }
         }
     }
     let cam_path = f.scene.camera_path();
     match &f.camera {
-        None => out.push(problem(&cam_path, format!("no entry for image {}", f.im_id))),
+        None => out.push(problem(
+            &cam_path,
+            format!("no entry for image {}", f.im_id),
+        )),
         Some(c) => {
             let size = sizes.first().map(|s| s.1);
             if let Err(e) = Intrinsics::from_cam_k(&c.cam_k, size) {

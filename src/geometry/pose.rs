@@ -121,7 +121,10 @@ mod tests {
         assert!(fixed.is_rotation());
         assert!((fixed.r - r).abs().max() < 0.01);
         // a reflection becomes a proper rotation
-        let refl = Pose::new(Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -1.0)), Vector3::zeros());
+        let refl = Pose::new(
+            Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -1.0)),
+            Vector3::zeros(),
+        );
         assert!(refl.orthonormalized().r.determinant() > 0.0);
     }
 }

@@ -41,8 +41,13 @@ pub fn mesh_from_ply(ply: &Ply, path: &Path) -> Result<Mesh> {
         })
     };
     let (x, y, z) = (coord("x")?, coord("y")?, coord("z")?);
-    let vertices: Vec<Point3<f64>> = (0..v.count).map(|i| Point3::new(x[i], y[i], z[i])).collect();
-    if let Some(i) = vertices.iter().position(|p| !p.coords.iter().all(|c| c.is_finite())) {
+    let vertices: Vec<Point3<f64>> = (0..v.count)
+        .map(|i| Point3::new(x[i], y[i], z[i]))
+        .collect();
+    if let Some(i) = vertices
+        .iter()
+        .position(|p| !p.coords.iter().all(|c| c.is_finite()))
+    {
         return Err(Error::invalid(
             path,
             format!("element vertex, row {i}"),
@@ -65,7 +70,10 @@ pub fn mesh_from_ply(ply: &Ply, path: &Path) -> Result<Mesh> {
         (Some(r), Some(g), Some(b)) => {
             let float = v.properties.iter().any(|p| {
                 matches!(p.name.as_str(), "red" | "diffuse_red" | "r")
-                    && matches!(p.kind, PropertyKind::Scalar(ScalarType::F32 | ScalarType::F64))
+                    && matches!(
+                        p.kind,
+                        PropertyKind::Scalar(ScalarType::F32 | ScalarType::F64)
+                    )
             });
             let to_u8 = |c: f64| {
                 let c = if float { c * 255.0 } else { c };
@@ -85,7 +93,11 @@ pub fn mesh_from_ply(ply: &Ply, path: &Path) -> Result<Mesh> {
             .list("vertex_indices")
             .or_else(|| f.list("vertex_index"))
             .ok_or_else(|| {
-                Error::invalid(path, "element face", "no vertex_indices (or vertex_index) list")
+                Error::invalid(
+                    path,
+                    "element face",
+                    "no vertex_indices (or vertex_index) list",
+                )
             })?;
         faces.reserve(lists.len());
         for (row, poly) in lists.iter().enumerate() {
@@ -122,8 +134,8 @@ fn load_obj(path: &Path) -> Result<Mesh> {
         single_index: true,
         ..Default::default()
     };
-    let (models, _materials) = tobj::load_obj(path, &opts)
-        .map_err(|e| Error::invalid(path, "OBJ", e.to_string()))?;
+    let (models, _materials) =
+        tobj::load_obj(path, &opts).map_err(|e| Error::invalid(path, "OBJ", e.to_string()))?;
     let mut mesh = Mesh::default();
     let mut colors = Vec::new();
     let mut have_colors = !models.is_empty();
@@ -139,9 +151,12 @@ fn load_obj(path: &Path) -> Result<Mesh> {
                 .map(|f| [f[0] + base, f[1] + base, f[2] + base]),
         );
         if m.mesh.vertex_color.len() == p.len() {
-            colors.extend(m.mesh.vertex_color.chunks_exact(3).map(|c| {
-                [0, 1, 2].map(|k| (c[k] * 255.0).round().clamp(0.0, 255.0) as u8)
-            }));
+            colors.extend(
+                m.mesh
+                    .vertex_color
+                    .chunks_exact(3)
+                    .map(|c| [0, 1, 2].map(|k| (c[k] * 255.0).round().clamp(0.0, 255.0) as u8)),
+            );
         } else {
             have_colors = false;
         }
@@ -167,12 +182,16 @@ pub fn mesh_to_ply(mesh: &Mesh, format: PlyFormat, comments: Vec<String>) -> Ply
     };
     for (k, name) in ["x", "y", "z"].iter().enumerate() {
         props.push(f32p(name));
-        data.push(PropertyData::Scalar(mesh.vertices.iter().map(|p| p[k]).collect()));
+        data.push(PropertyData::Scalar(
+            mesh.vertices.iter().map(|p| p[k]).collect(),
+        ));
     }
     if let Some(nrm) = &mesh.normals {
         for (k, name) in ["nx", "ny", "nz"].iter().enumerate() {
             props.push(f32p(name));
-            data.push(PropertyData::Scalar(nrm.iter().map(|v| f64::from(v[k])).collect()));
+            data.push(PropertyData::Scalar(
+                nrm.iter().map(|v| f64::from(v[k])).collect(),
+            ));
         }
     }
     if let Some(col) = &mesh.colors {
@@ -181,7 +200,9 @@ pub fn mesh_to_ply(mesh: &Mesh, format: PlyFormat, comments: Vec<String>) -> Ply
                 name: (*name).into(),
                 kind: PropertyKind::Scalar(ScalarType::U8),
             });
-            data.push(PropertyData::Scalar(col.iter().map(|c| f64::from(c[k])).collect()));
+            data.push(PropertyData::Scalar(
+                col.iter().map(|c| f64::from(c[k])).collect(),
+            ));
         }
     }
     let mut elements = vec![Element {
@@ -218,7 +239,9 @@ pub fn mesh_to_ply(mesh: &Mesh, format: PlyFormat, comments: Vec<String>) -> Ply
 /// Writes a mesh as a binary little-endian PLY, atomically.
 pub fn write_mesh_ply(path: &Path, mesh: &Mesh, comments: Vec<String>) -> Result<()> {
     let ply = mesh_to_ply(mesh, PlyFormat::BinaryLittleEndian, comments);
-    super::write_atomic(path, |w| ply::write_ply(&ply, w).map_err(|e| Error::io(path, e)))
+    super::write_atomic(path, |w| {
+        ply::write_ply(&ply, w).map_err(|e| Error::io(path, e))
+    })
 }
 
 #[cfg(test)]
@@ -242,11 +265,17 @@ mod tests {
     #[test]
     fn ply_round_trip_all_formats() {
         let dir = tempfile::tempdir().unwrap();
-        for fmt in [PlyFormat::Ascii, PlyFormat::BinaryLittleEndian, PlyFormat::BinaryBigEndian] {
+        for fmt in [
+            PlyFormat::Ascii,
+            PlyFormat::BinaryLittleEndian,
+            PlyFormat::BinaryBigEndian,
+        ] {
             let p = dir.path().join("m.ply");
             let ply = mesh_to_ply(&tetra(), fmt, vec!["test".into()]);
-            crate::io::write_atomic(&p, |w| ply::write_ply(&ply, w).map_err(|e| Error::io(&p, e)))
-                .unwrap();
+            crate::io::write_atomic(&p, |w| {
+                ply::write_ply(&ply, w).map_err(|e| Error::io(&p, e))
+            })
+            .unwrap();
             assert_eq!(load_mesh(&p).unwrap(), tetra(), "{fmt:?}");
         }
     }
@@ -271,6 +300,9 @@ mod tests {
         )
         .unwrap();
         let err = load_mesh(&p).unwrap_err().to_string();
-        assert!(err.contains("bad.ply") && err.contains("out of range"), "{err}");
+        assert!(
+            err.contains("bad.ply") && err.contains("out of range"),
+            "{err}"
+        );
     }
 }

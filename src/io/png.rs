@@ -75,9 +75,9 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage> {
     let size = size_of(&img);
     let rgb = match img {
         DynamicImage::ImageRgb8(b) => b.into_raw(),
-        DynamicImage::ImageRgba8(_) | DynamicImage::ImageLuma8(_) | DynamicImage::ImageLumaA8(_) => {
-            img.to_rgb8().into_raw()
-        }
+        DynamicImage::ImageRgba8(_)
+        | DynamicImage::ImageLuma8(_)
+        | DynamicImage::ImageLumaA8(_) => img.to_rgb8().into_raw(),
         other => {
             return Err(Error::invalid(
                 path,
@@ -117,7 +117,11 @@ pub fn read_mask(path: &Path) -> Result<GrayImage> {
     let size = size_of(&img);
     let data = match img {
         DynamicImage::ImageLuma8(b) => b.into_raw(),
-        DynamicImage::ImageLuma16(b) => b.into_raw().into_iter().map(|v| if v > 0 { 255 } else { 0 }).collect(),
+        DynamicImage::ImageLuma16(b) => b
+            .into_raw()
+            .into_iter()
+            .map(|v| if v > 0 { 255 } else { 0 })
+            .collect(),
         other => other.to_luma8().into_raw(),
     };
     Image::from_vec(size, data).map_err(|e| Error::invalid(path, "pixels", e.to_string()))
@@ -148,7 +152,12 @@ pub fn write_gray(path: &Path, img: &GrayImage) -> Result<()> {
 /// stored in `scene_camera.json`, not in the image).
 pub fn write_depth(path: &Path, depth: &DepthMap) -> Result<()> {
     // PNG stores 16-bit samples big-endian; the encoder expects native-endian u16 bytes.
-    let bytes: Vec<u8> = depth.raw.data().iter().flat_map(|v| v.to_ne_bytes()).collect();
+    let bytes: Vec<u8> = depth
+        .raw
+        .data()
+        .iter()
+        .flat_map(|v| v.to_ne_bytes())
+        .collect();
     encode_png(path, &bytes, depth.size(), ExtendedColorType::L16)
 }
 

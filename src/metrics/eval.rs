@@ -198,7 +198,10 @@ pub fn evaluate(
 ) -> Vec<InstanceResult> {
     let mut groups: BTreeMap<Key, Vec<&GtInstance>> = BTreeMap::new();
     for g in gts.iter().filter(|g| objects.contains_key(&g.obj_id)) {
-        groups.entry((g.scene_id, g.im_id, g.obj_id)).or_default().push(g);
+        groups
+            .entry((g.scene_id, g.im_id, g.obj_id))
+            .or_default()
+            .push(g);
     }
     let mut by_key: HashMap<Key, Vec<&Estimate>> = HashMap::new();
     for e in estimates {
@@ -264,7 +267,12 @@ fn score_group(
                             None
                         }
                     };
-                    (other(Metric::Add), other(Metric::Adds), Some(err), Some(e.score))
+                    (
+                        other(Metric::Add),
+                        other(Metric::Adds),
+                        Some(err),
+                        Some(e.score),
+                    )
                 }
             };
             InstanceResult {
@@ -303,7 +311,11 @@ pub fn summarize(
             metric: obj.metric,
             n,
             correct,
-            accuracy: if n == 0 { 0.0 } else { correct as f64 / n as f64 },
+            accuracy: if n == 0 {
+                0.0
+            } else {
+                correct as f64 / n as f64
+            },
             auc: auc(&errors, AUC_MAX_MM),
             missing: mine.iter().filter(|r| r.error_mm.is_none()).count(),
             diameter_mm: obj.diameter,
@@ -368,7 +380,13 @@ mod tests {
         // image 0: best-scoring estimate is 5 mm off (correct), a worse-scoring one is exact
         // image 1: only estimate is 20 mm off (wrong at 10 mm); image 2: none.
         let ests = vec![est(0, 0.2, 0.0), est(0, 0.9, 5.0), est(1, 0.5, 20.0)];
-        let rows = evaluate(&objs, &gts, &ests, &EvalConfig::default(), &crate::progress::NoProgress);
+        let rows = evaluate(
+            &objs,
+            &gts,
+            &ests,
+            &EvalConfig::default(),
+            &crate::progress::NoProgress,
+        );
         assert_eq!(rows.len(), 3);
         assert_eq!(rows[0].error_mm, Some(5.0));
         assert_eq!(rows[0].score, Some(0.9));
@@ -385,12 +403,169 @@ mod tests {
     fn two_instances_take_their_best_estimates() {
         let objs = object();
         let gts = vec![
-            GtInstance { scene_id: 1, im_id: 0, obj_id: 6, gt_index: 0, pose: shifted(0.0) },
-            GtInstance { scene_id: 1, im_id: 0, obj_id: 6, gt_index: 1, pose: shifted(300.0) },
+            GtInstance {
+                scene_id: 1,
+                im_id: 0,
+                obj_id: 6,
+                gt_index: 0,
+                pose: shifted(0.0),
+            },
+            GtInstance {
+                scene_id: 1,
+                im_id: 0,
+                obj_id: 6,
+                gt_index: 1,
+                pose: shifted(300.0),
+            },
         ];
         let ests = vec![est(0, 0.9, 302.0), est(0, 0.8, 1.0)];
-        let rows = evaluate(&objs, &gts, &ests, &EvalConfig::default(), &crate::progress::NoProgress);
+        let rows = evaluate(
+            &objs,
+            &gts,
+            &ests,
+            &EvalConfig::default(),
+            &crate::progress::NoProgress,
+        );
         assert_eq!(rows[0].error_mm, Some(1.0));
         assert_eq!(rows[1].error_mm, Some(2.0));
+    }
+}
+
+/// What to score: the inputs of `ra6d eval`.
+#[derive(Debug, Clone)]
+pub struct EvalRequest {
+    /// The split (`test`).
+    pub split: String,
+    /// Objects to score, in report order.
+    pub objects: Vec<u32>,
+    /// Objects scored with ADD-S whatever `models_info.json` says.
+    pub symmetric: Vec<u32>,
+    /// Use a seeded sample of this many model vertices instead of all of them.
+    pub model_points: Option<usize>,
+    /// Seed of that sample.
+    pub seed: u64,
+    /// Threshold and metric options.
+    pub config: EvalConfig,
+}
+
+/// Loads the meshes of `req.objects` and builds their KD-trees (in parallel).
+pub fn load_objects(
+    ds: &crate::dataset::Dataset,
+    req: &EvalRequest,
+) -> crate::Result<BTreeMap<u32, ObjectModel>> {
+    req.objects
+        .par_iter()
+        .map(|&id| {
+            let info = ds.models.get(&id).ok_or_else(|| {
+                crate::Error::invalid(ds.models_info_path(), format!("\"{id}\""), "no such object")
+            })?;
+            let path = ds.mesh_path(id);
+            let mesh = crate::io::mesh::load_mesh(&path)?;
+            if mesh.vertices.is_empty() {
+                return Err(crate::Error::invalid(
+                    &path,
+                    "element vertex",
+                    "the mesh has no vertices",
+                ));
+            }
+            let pts = match req.model_points {
+                Some(n) => mesh.sample_vertices(n, req.seed),
+                None => mesh.vertices,
+            };
+            let metric = if info.is_symmetric() || req.symmetric.contains(&id) {
+                Metric::Adds
+            } else {
+                Metric::Add
+            };
+            Ok((
+                id,
+                ObjectModel {
+                    obj_id: id,
+                    name: ds.object_name(id),
+                    diameter: info.diameter,
+                    metric,
+                    points: ModelPoints::new(pts),
+                },
+            ))
+        })
+        .collect()
+}
+
+/// Reads every `scene_gt.json` of the split: the GT instances of the given objects.
+pub fn load_ground_truth(
+    ds: &crate::dataset::Dataset,
+    split: &str,
+    objects: &[u32],
+) -> crate::Result<Vec<GtInstance>> {
+    let mut out = Vec::new();
+    for scene in ds.scenes(split)? {
+        let gt = crate::dataset::bop::read_scene_gt(&scene.gt_path())?;
+        for (im_id, list) in gt {
+            for (k, g) in list.iter().enumerate() {
+                if objects.contains(&g.obj_id) {
+                    out.push(GtInstance {
+                        scene_id: scene.id,
+                        im_id,
+                        obj_id: g.obj_id,
+                        gt_index: k,
+                        pose: g.pose(),
+                    });
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The outcome of scoring one predictions file.
+#[derive(Debug, Clone)]
+pub struct FileScore {
+    /// Per-GT-instance results, sorted.
+    pub rows: Vec<InstanceResult>,
+    /// The summary.
+    pub summary: EvalSummary,
+    /// Estimates for an (image, object) with no GT instance of a scored object in the split.
+    pub unmatched: usize,
+}
+
+/// Scores one set of estimates: rows and summary (objects without GT instances in the
+/// split are left out of the summary).
+pub fn score(
+    objects: &BTreeMap<u32, ObjectModel>,
+    gts: &[GtInstance],
+    estimates: &[Estimate],
+    req: &EvalRequest,
+    predictions: &str,
+    metadata: Option<serde_json::Map<String, serde_json::Value>>,
+    progress: &dyn Progress,
+) -> FileScore {
+    let rows = evaluate(objects, gts, estimates, &req.config, progress);
+    let present: Vec<u32> = req
+        .objects
+        .iter()
+        .copied()
+        .filter(|id| gts.iter().any(|g| g.obj_id == *id))
+        .collect();
+    let (objs, mean) = summarize(objects, &present, &rows);
+    let gt_keys: std::collections::HashSet<Key> = gts
+        .iter()
+        .map(|g| (g.scene_id, g.im_id, g.obj_id))
+        .collect();
+    let unmatched = estimates
+        .iter()
+        .filter(|e| !gt_keys.contains(&(e.scene_id, e.im_id, e.obj_id)))
+        .count();
+    FileScore {
+        rows,
+        summary: EvalSummary {
+            schema_version: SCHEMA_VERSION,
+            predictions: predictions.to_string(),
+            split: req.split.clone(),
+            threshold: req.config.threshold,
+            objects: objs,
+            mean_accuracy: mean,
+            metadata,
+        },
+        unmatched,
     }
 }

@@ -74,7 +74,11 @@ impl ModelPoints {
         // (R_e − R_g) x + (t_e − t_g), one matrix-vector product per point.
         let dr = est.r - gt.r;
         let dt = est.t - gt.t;
-        let sum: f64 = self.points.iter().map(|p| (dr * p.coords + dt).norm()).sum();
+        let sum: f64 = self
+            .points
+            .iter()
+            .map(|p| (dr * p.coords + dt).norm())
+            .sum();
         sum / self.points.len() as f64
     }
 
@@ -214,6 +218,24 @@ mod tests {
         let est = Pose::new(Matrix3::identity(), Vector3::new(7.0, 0.0, 0.0));
         assert_relative_eq!(mp.adds(&est, &Pose::identity()), 5.0, epsilon = 1e-12);
         assert_relative_eq!(mp.add(&est, &Pose::identity()), 7.0, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn auc_matches_ffb6d_vocap_golden_values() {
+        // tests/data/make_vocap_golden.py: FFB6D's cal_auc, whose accuracy axis is
+        // float32, hence the tolerance of 1e-5 percent points.
+        let golden: serde_json::Value =
+            serde_json::from_str(include_str!("../../tests/data/vocap_golden.json")).unwrap();
+        for case in golden["cases"].as_array().unwrap() {
+            let errors: Vec<Option<f64>> = case["errors_mm"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64())
+                .collect();
+            let want = case["auc_percent"].as_f64().unwrap();
+            assert_relative_eq!(auc(&errors, AUC_MAX_MM) * 100.0, want, epsilon = 1e-5);
+        }
     }
 
     #[test]

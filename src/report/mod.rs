@@ -148,13 +148,20 @@ fn comparison(summaries: &[EvalSummary]) -> Table {
             row
         })
         .collect();
-    Table { header, align, rows }
+    Table {
+        header,
+        align,
+        rows,
+    }
 }
 
 fn object_keys(summaries: &[EvalSummary], field: &str, preferred: &[&str]) -> Vec<String> {
     let mut keys: Vec<String> = Vec::new();
     for p in preferred {
-        if summaries.iter().any(|s| meta_obj(s, field).is_some_and(|m| m.contains_key(*p))) {
+        if summaries
+            .iter()
+            .any(|s| meta_obj(s, field).is_some_and(|m| m.contains_key(*p)))
+        {
             keys.push(p.to_string());
         }
     }
@@ -175,7 +182,11 @@ fn meta_obj<'a>(s: &'a EvalSummary, field: &str) -> Option<&'a serde_json::Map<S
 }
 
 fn ablation(summaries: &[EvalSummary]) -> Table {
-    let flags = object_keys(summaries, "variant", &["dehaze", "attention", "kp_loss", "distill"]);
+    let flags = object_keys(
+        summaries,
+        "variant",
+        &["dehaze", "attention", "kp_loss", "distill"],
+    );
     let mut header = vec!["method".to_string()];
     header.extend(flags.iter().cloned());
     header.push("mean".into());
@@ -187,7 +198,9 @@ fn ablation(summaries: &[EvalSummary]) -> Table {
         .map(|s| {
             let mut row: Vec<Cell> = vec![method_label(s).into()];
             for f in &flags {
-                let on = meta_obj(s, "variant").and_then(|m| m.get(f)).and_then(Value::as_bool);
+                let on = meta_obj(s, "variant")
+                    .and_then(|m| m.get(f))
+                    .and_then(Value::as_bool);
                 row.push(Cell {
                     text: if on == Some(true) { CHECK } else { MISSING }.to_string(),
                     csv: Some(on.map_or(String::new(), |b| b.to_string())),
@@ -197,7 +210,11 @@ fn ablation(summaries: &[EvalSummary]) -> Table {
             row
         })
         .collect();
-    Table { header, align, rows }
+    Table {
+        header,
+        align,
+        rows,
+    }
 }
 
 fn timing(summaries: &[EvalSummary]) -> Table {
@@ -211,13 +228,19 @@ fn timing(summaries: &[EvalSummary]) -> Table {
         .map(|s| {
             let mut row: Vec<Cell> = vec![method_label(s).into()];
             for st in &stages {
-                let v = meta_obj(s, "timing_ms").and_then(|m| m.get(st)).and_then(Value::as_f64);
+                let v = meta_obj(s, "timing_ms")
+                    .and_then(|m| m.get(st))
+                    .and_then(Value::as_f64);
                 row.push(v.map_or_else(|| Cell::from(MISSING), |v| Cell::from(format!("{v:.1}"))));
             }
             row
         })
         .collect();
-    Table { header, align, rows }
+    Table {
+        header,
+        align,
+        rows,
+    }
 }
 
 fn latex_escape(s: &str) -> String {
@@ -404,7 +427,12 @@ mod tests {
     #[test]
     fn comparison_markdown() {
         let s = vec![
-            summary("FFB6D", "aerosol", &[("cat", 0.595), ("glue", 0.287)], false),
+            summary(
+                "FFB6D",
+                "aerosol",
+                &[("cat", 0.595), ("glue", 0.287)],
+                false,
+            ),
             summary("RA6D", "aerosol", &[("cat", 0.809)], true),
         ];
         let md = build(TableKind::Comparison, &s).render(TableFormat::Markdown);
@@ -419,12 +447,21 @@ mod tests {
 
     #[test]
     fn ablation_marks_and_latex() {
-        let s = vec![summary("full", "aerosol", &[("cat", 0.5)], true), summary("no dehaze", "aerosol", &[("cat", 0.25)], false)];
+        let s = vec![
+            summary("full", "aerosol", &[("cat", 0.5)], true),
+            summary("no dehaze", "aerosol", &[("cat", 0.25)], false),
+        ];
         let t = build(TableKind::Ablation, &s);
         assert_eq!(t.header, vec!["method", "dehaze", "distill", "mean"]);
         let tex = t.render(TableFormat::Latex);
-        assert!(tex.contains("full & \\checkmark & \\checkmark & 50.0 \\\\"), "{tex}");
-        assert!(tex.contains("no dehaze & -- & \\checkmark & 25.0 \\\\"), "{tex}");
+        assert!(
+            tex.contains("full & \\checkmark & \\checkmark & 50.0 \\\\"),
+            "{tex}"
+        );
+        assert!(
+            tex.contains("no dehaze & -- & \\checkmark & 25.0 \\\\"),
+            "{tex}"
+        );
         let csv = t.render(TableFormat::Csv);
         assert!(csv.contains("no dehaze,false,true,25.0"), "{csv}");
     }
@@ -434,6 +471,9 @@ mod tests {
         let s = vec![summary("RA6D", "aerosol", &[("cat", 0.5)], true)];
         let t = build(TableKind::Timing, &s);
         assert_eq!(t.header, vec!["method", "network_ms", "total_ms"]);
-        assert_eq!(t.render(TableFormat::Csv), "method,network_ms,total_ms\nRA6D,12.2,20.0\n");
+        assert_eq!(
+            t.render(TableFormat::Csv),
+            "method,network_ms,total_ms\nRA6D,12.2,20.0\n"
+        );
     }
 }

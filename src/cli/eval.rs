@@ -1,0 +1,281 @@
+//! `ra6d eval`: ADD(-S) scores of BOP results CSVs.
+
+use super::{Status, Ui};
+use anyhow::Context;
+use ra6d::dataset::results::{self, RotationCheck};
+use ra6d::dataset::Dataset;
+use ra6d::metrics::eval::{self, ErrorRow, EvalConfig, EvalRequest, EvalSummary, FileScore};
+use ra6d::report::{Align, Cell, Table, TableFormat};
+use std::path::{Path, PathBuf};
+
+/// Score pose estimates (BOP results CSVs) against the ground truth of a split.
+///
+/// ADD for asymmetric objects, ADD-S for objects with symmetries in models_info.json (or
+/// named with --symmetric), on all model vertices (or a seeded sample, --model-points);
+/// correct when the error is below --threshold × diameter; AUC of accuracy against
+/// threshold over 0–10 cm (YCB-Video VOCap). One estimate per GT instance: the highest
+/// score wins; a GT instance without an estimate counts as wrong. Only the JSON files,
+/// the meshes and the predictions are read.
+///
+/// An estimated R that is not a rotation (max |RᵀR − I| > 1e-3 or det ≤ 0) is an error
+/// naming the file and line; with --fix-rotations it is replaced by the nearest rotation
+/// (SVD) with a warning.
+#[derive(Debug, clap::Args)]
+#[command(long_about)]
+pub struct Args {
+    /// The dataset folder.
+    #[arg(long, default_value = ".")]
+    dataset: PathBuf,
+    /// The split to score.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// A BOP results CSV (repeatable); default every *.csv in <dataset>/predictions/.
+    #[arg(long = "predictions", value_name = "FILE")]
+    predictions: Vec<PathBuf>,
+    /// Objects to score, by name or id (cat,glue,16); default all in models_info.json.
+    #[arg(long, value_name = "LIST")]
+    objects: Option<String>,
+    /// Correct when the error is below this fraction of the object diameter.
+    #[arg(long, default_value_t = 0.1)]
+    threshold: f64,
+    /// Objects to score with ADD-S even without symmetries in models_info.json.
+    #[arg(long, value_name = "LIST")]
+    symmetric: Option<String>,
+    /// Score on a seeded random sample of this many model vertices (default: all).
+    #[arg(long, value_name = "N")]
+    model_points: Option<usize>,
+    /// Seed of the --model-points sample.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Write one CSV row per GT instance (both ADD and ADD-S) to this file.
+    #[arg(long, value_name = "FILE")]
+    errors: Option<PathBuf>,
+    /// Replace estimated rotations that are not orthonormal by the nearest rotation.
+    #[arg(long)]
+    fix_rotations: bool,
+    /// Output format of the summary.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Format {
+    Table,
+    Csv,
+    Json,
+    Markdown,
+}
+
+fn default_predictions(ds: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let dir = ds.join("predictions");
+    let mut v: Vec<PathBuf> = match std::fs::read_dir(&dir) {
+        Ok(rd) => rd
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|e| e == "csv") && p.is_file())
+            .collect(),
+        Err(_) => Vec::new(),
+    };
+    v.sort();
+    if v.is_empty() {
+        anyhow::bail!(
+            "{}: no predictions (*.csv) found; pass --predictions FILE",
+            dir.display()
+        );
+    }
+    Ok(v)
+}
+
+pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
+    if !(args.threshold.is_finite() && args.threshold > 0.0) {
+        anyhow::bail!(
+            "--threshold: expected a positive fraction of the diameter, got {}",
+            args.threshold
+        );
+    }
+    if args.model_points == Some(0) {
+        anyhow::bail!("--model-points: expected at least 1");
+    }
+    let ds = Dataset::open(&args.dataset)?;
+    let objects = match &args.objects {
+        Some(s) => ds.resolve_objects(s)?,
+        None => ds.models.keys().copied().collect(),
+    };
+    let symmetric = match &args.symmetric {
+        Some(s) => ds.resolve_objects(s)?,
+        None => Vec::new(),
+    };
+    let files = if args.predictions.is_empty() {
+        default_predictions(&args.dataset)?
+    } else {
+        args.predictions.clone()
+    };
+    let rotations = if args.fix_rotations {
+        RotationCheck::Repair
+    } else {
+        RotationCheck::Strict
+    };
+    // Read every input before computing or writing anything.
+    let mut inputs = Vec::new();
+    for f in &files {
+        let set = results::read_estimates(f, rotations)?;
+        for w in &set.warnings {
+            ui.warn(w);
+        }
+        let meta = results::read_sidecar(f)?;
+        inputs.push((f.clone(), set.estimates, meta));
+    }
+    let req = EvalRequest {
+        split: args.split.clone(),
+        objects: objects.clone(),
+        symmetric,
+        model_points: args.model_points,
+        seed: args.seed,
+        config: EvalConfig {
+            threshold: args.threshold,
+            both_metrics: args.errors.is_some(),
+        },
+    };
+    let gts = eval::load_ground_truth(&ds, &args.split, &objects)?;
+    for id in &objects {
+        if args.objects.is_some() && !gts.iter().any(|g| g.obj_id == *id) {
+            ui.warn(format!(
+                "object {} has no GT instance in split {}; left out",
+                ds.object_name(*id),
+                args.split
+            ));
+        }
+    }
+    let present: Vec<u32> = objects
+        .iter()
+        .copied()
+        .filter(|id| gts.iter().any(|g| g.obj_id == *id))
+        .collect();
+    let models = eval::load_objects(
+        &ds,
+        &EvalRequest {
+            objects: present,
+            ..req.clone()
+        },
+    )?;
+    ui.detail(format!(
+        "{} GT instances, {} objects",
+        gts.len(),
+        models.len()
+    ));
+
+    let mut scores: Vec<FileScore> = Vec::new();
+    for (path, estimates, meta) in inputs {
+        let name = path.display().to_string();
+        let bar = ui.progress();
+        let s = eval::score(&models, &gts, &estimates, &req, &name, meta, &bar);
+        if s.unmatched > 0 {
+            ui.warn(format!(
+                "{name}: {} estimate(s) for images or objects without GT in split {} were ignored",
+                s.unmatched, args.split
+            ));
+        }
+        scores.push(s);
+    }
+
+    if let Some(err_path) = &args.errors {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        for s in &scores {
+            for r in &s.rows {
+                w.serialize(ErrorRow::new(r, &s.summary.predictions))?;
+            }
+        }
+        let bytes = w.into_inner().context("writing the errors CSV")?;
+        ra6d::io::write_bytes_atomic(err_path, &bytes)?;
+        ui.detail(format!("wrote {}", err_path.display()));
+    }
+
+    let summaries: Vec<&EvalSummary> = scores.iter().map(|s| &s.summary).collect();
+    let text = match args.format {
+        Format::Json => summaries
+            .iter()
+            .map(|s| serde_json::to_string(s).map(|j| j + "\n"))
+            .collect::<Result<String, _>>()?,
+        Format::Table => summary_table(&summaries, false).render(TableFormat::Text),
+        Format::Markdown => summary_table(&summaries, false).render(TableFormat::Markdown),
+        Format::Csv => summary_table(&summaries, true).render(TableFormat::Csv),
+    };
+    super::print_stdout(&text)?;
+    Ok(Status::Ok)
+}
+
+/// Rows (predictions × object, then a mean row per predictions file). For CSV the
+/// accuracy and AUC are fractions in [0, 1]; for people, percentages.
+fn summary_table(summaries: &[&EvalSummary], raw: bool) -> Table {
+    let frac = |v: f64| -> Cell {
+        if raw {
+            Cell::from(format!("{v}"))
+        } else {
+            Cell::from(format!("{:.1}", v * 100.0))
+        }
+    };
+    let (acc, auc) = if raw {
+        ("accuracy", "auc")
+    } else {
+        ("accuracy_%", "auc_%")
+    };
+    let header: Vec<String> = [
+        "predictions",
+        "object",
+        "obj_id",
+        "metric",
+        "n",
+        "correct",
+        acc,
+        auc,
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let align = vec![
+        Align::Left,
+        Align::Left,
+        Align::Right,
+        Align::Left,
+        Align::Right,
+        Align::Right,
+        Align::Right,
+        Align::Right,
+    ];
+    let mut rows = Vec::new();
+    for s in summaries {
+        for o in &s.objects {
+            rows.push(vec![
+                Cell::from(s.predictions.as_str()),
+                Cell::from(o.name.as_str()),
+                Cell::from(o.obj_id.to_string()),
+                Cell::from(o.metric.as_str()),
+                Cell::from(o.n.to_string()),
+                Cell::from(o.correct.to_string()),
+                frac(o.accuracy),
+                frac(o.auc),
+            ]);
+        }
+        let n: usize = s.objects.iter().map(|o| o.n).sum();
+        let correct: usize = s.objects.iter().map(|o| o.correct).sum();
+        let mean_auc = if s.objects.is_empty() {
+            0.0
+        } else {
+            s.objects.iter().map(|o| o.auc).sum::<f64>() / s.objects.len() as f64
+        };
+        rows.push(vec![
+            Cell::from(s.predictions.as_str()),
+            Cell::from("mean"),
+            Cell::from(""),
+            Cell::from(""),
+            Cell::from(n.to_string()),
+            Cell::from(correct.to_string()),
+            frac(s.mean_accuracy),
+            frac(mean_auc),
+        ]);
+    }
+    Table {
+        header,
+        align,
+        rows,
+    }
+}

@@ -1,0 +1,138 @@
+//! Command-line interface: the `Cli` definition, one module per subcommand, progress
+//! bars and output helpers. Data goes to stdout; logs, warnings and progress to stderr.
+
+mod eval;
+mod inspect;
+mod progress;
+mod table;
+mod validate;
+
+use clap::{Parser, Subcommand};
+use std::io::Write;
+
+/// What a successful run reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Status {
+    /// Everything passed.
+    Ok = 0,
+    /// The run completed but a check failed.
+    Failed = 1,
+}
+
+/// ra6d — robust 6D object pose estimation in aerosol environments (RA6D).
+///
+/// Exit status: 0 success, 1 the run completed but a check failed (validate found
+/// problems), 2 bad usage, bad input or a runtime error. Data goes to stdout; logs,
+/// warnings and progress to stderr.
+#[derive(Debug, Parser)]
+#[command(name = "ra6d", version, about, long_about, max_term_width = 100)]
+pub struct Cli {
+    /// Print nothing on stderr but errors.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+    /// Print more detail on stderr.
+    #[arg(short, long, global = true, conflicts_with = "quiet")]
+    verbose: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Check a dataset: frames, sizes, bit depths, intrinsics, poses, meshes, diameters.
+    Validate(validate::Args),
+    /// Score BOP results CSVs with ADD / ADD-S against the ground truth.
+    Eval(eval::Args),
+    /// Render eval JSON summaries as the paper's tables (comparison, ablation, timing).
+    Table(table::Args),
+    /// Describe dataset files (PNG, depth, EXR, PLY, OBJ) and check them.
+    Inspect(inspect::Args),
+}
+
+/// How chatty stderr is; handed to every subcommand.
+#[derive(Debug, Clone, Copy)]
+pub struct Ui {
+    quiet: bool,
+    verbose: bool,
+}
+
+impl Ui {
+    /// An informational line on stderr (hidden with `-q`).
+    pub fn info(&self, msg: impl std::fmt::Display) {
+        if !self.quiet {
+            eprintln!("{msg}");
+        }
+    }
+
+    /// A detail line on stderr (only with `-v`).
+    pub fn detail(&self, msg: impl std::fmt::Display) {
+        if self.verbose {
+            eprintln!("{msg}");
+        }
+    }
+
+    /// A warning on stderr (hidden with `-q`).
+    pub fn warn(&self, msg: impl std::fmt::Display) {
+        if !self.quiet {
+            eprintln!("warning: {msg}");
+        }
+    }
+
+    /// A progress reporter for library loops (a bar on a terminal, else nothing).
+    pub fn progress(&self) -> progress::Bar {
+        progress::Bar::new(!self.quiet)
+    }
+}
+
+/// Parses the command line.
+pub fn parse() -> Result<Cli, clap::Error> {
+    Cli::try_parse()
+}
+
+/// Runs the parsed command.
+pub fn run(cli: Cli) -> anyhow::Result<Status> {
+    let ui = Ui {
+        quiet: cli.quiet,
+        verbose: cli.verbose,
+    };
+    match cli.command {
+        Command::Validate(a) => validate::run(a, ui),
+        Command::Eval(a) => eval::run(a, ui),
+        Command::Table(a) => table::run(a, ui),
+        Command::Inspect(a) => inspect::run(a, ui),
+    }
+}
+
+/// Whether an error is a closed stdout pipe (`ra6d … | head`), which exits 0.
+pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
+/// Writes `text` to stdout in one go.
+pub fn print_stdout(text: &str) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())?;
+    out.flush()?;
+    Ok(())
+}
+
+/// The error and its causes on one line, leaving out a cause whose text the message
+/// before it already contains (library errors embed their source's text).
+pub fn error_message(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
+}

@@ -1,0 +1,77 @@
+//! `ra6d validate DIR`: one line per problem on stdout; exit 1 when any is found.
+
+use super::{Status, Ui};
+use std::path::PathBuf;
+
+/// Check a dataset: every frame listed in the JSON files exists and decodes, sizes agree
+/// across rgb / depth / mask / clean / aerosol, depth is 16-bit, cam_K is a plausible
+/// pinhole matrix, rotations are orthonormal (1e-3), obj_ids are known, meshes load and
+/// their diameters agree with models_info.json (1 %).
+///
+/// Prints one line per problem (`file: what is wrong (expected …)`) on stdout, or the
+/// problems as JSON with --format json. Exit 0 clean, 1 problems found, 2 could not run.
+#[derive(Debug, clap::Args)]
+#[command(long_about)]
+pub struct Args {
+    /// The dataset folder (holding models/ and split folders).
+    #[arg(default_value = ".")]
+    dir: PathBuf,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Text)]
+    format: Format,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Format {
+    Text,
+    Json,
+}
+
+#[derive(serde::Serialize)]
+struct ProblemRow {
+    path: String,
+    message: String,
+}
+
+#[derive(serde::Serialize)]
+struct Report {
+    schema_version: u32,
+    dataset: String,
+    problems: Vec<ProblemRow>,
+}
+
+pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
+    let bar = ui.progress();
+    let problems = ra6d::dataset::validate::validate(&args.dir, &bar)?;
+    match args.format {
+        Format::Text => {
+            let text: String = problems.iter().map(|p| format!("{p}\n")).collect();
+            super::print_stdout(&text)?;
+        }
+        Format::Json => {
+            let report = Report {
+                schema_version: 1,
+                dataset: args.dir.display().to_string(),
+                problems: problems
+                    .iter()
+                    .map(|p| ProblemRow {
+                        path: p.path.display().to_string(),
+                        message: p.message.clone(),
+                    })
+                    .collect(),
+            };
+            super::print_stdout(&(serde_json::to_string_pretty(&report)? + "\n"))?;
+        }
+    }
+    if problems.is_empty() {
+        ui.info(format!("{}: no problems found", args.dir.display()));
+        Ok(Status::Ok)
+    } else {
+        ui.info(format!(
+            "{}: {} problem(s) found",
+            args.dir.display(),
+            problems.len()
+        ));
+        Ok(Status::Failed)
+    }
+}

@@ -1,0 +1,234 @@
+//! Bad inputs: exit 2, one message naming the file (and field), no output file.
+
+use crate::util::{ra6d, ra6d_in, s};
+use std::path::Path;
+
+fn eval_fixture() -> tempfile::TempDir {
+    let t = tempfile::tempdir().unwrap();
+    crate::eval::write_eval_fixture(t.path());
+    t
+}
+
+/// Runs eval with `--errors out.csv` in `dir` and checks exit 2, the message, and that
+/// no output file appeared.
+fn expect_eval_error(dir: &Path, extra: &[&str], needles: &[&str]) {
+    let mut args = vec!["eval", "--errors", "out.csv"];
+    args.extend_from_slice(extra);
+    let out = ra6d_in(Some(dir), &args);
+    out.expect_code(2);
+    assert_eq!(out.stdout, "", "no data on stdout after an error");
+    assert_eq!(out.stderr.lines().count(), 1, "one message: {}", out.stderr);
+    for n in needles {
+        assert!(out.stderr.contains(n), "{n:?} not in {}", out.stderr);
+    }
+    assert!(!out.stderr.contains("panicked"));
+    assert!(!dir.join("out.csv").exists(), "partial output written");
+}
+
+fn write_predictions(dir: &Path, body: &str) {
+    std::fs::write(dir.join("predictions/p.csv"), body).unwrap();
+}
+
+const HEADER: &str = "scene_id,im_id,obj_id,score,R,t,time\n";
+
+#[test]
+fn predictions_missing_column() {
+    let t = eval_fixture();
+    write_predictions(
+        t.path(),
+        "scene_id,im_id,obj_id,score,R,time\n1,0,1,1,1 0 0 0 1 0 0 0 1,-1\n",
+    );
+    expect_eval_error(
+        t.path(),
+        &[],
+        &["predictions/p.csv", "missing column \"t\""],
+    );
+}
+
+#[test]
+fn predictions_non_numeric_field() {
+    let t = eval_fixture();
+    write_predictions(
+        t.path(),
+        &format!("{HEADER}1,0,1,high,1 0 0 0 1 0 0 0 1,0 0 500,-1\n"),
+    );
+    expect_eval_error(
+        t.path(),
+        &[],
+        &["predictions/p.csv", "line 2, column score", "\"high\""],
+    );
+}
+
+#[test]
+fn predictions_r_with_8_values() {
+    let t = eval_fixture();
+    write_predictions(
+        t.path(),
+        &format!("{HEADER}1,0,1,1,1 0 0 0 1 0 0 0,0 0 500,-1\n"),
+    );
+    expect_eval_error(
+        t.path(),
+        &[],
+        &["predictions/p.csv", "column R", "expected 9"],
+    );
+}
+
+#[test]
+fn predictions_non_orthonormal_r() {
+    let t = eval_fixture();
+    write_predictions(
+        t.path(),
+        &format!("{HEADER}1,0,1,1,1 0 0 0 1.2 0 0 0 1,0 0 500,-1\n"),
+    );
+    expect_eval_error(
+        t.path(),
+        &[],
+        &[
+            "predictions/p.csv",
+            "line 2, column R",
+            "not a rotation",
+            "--fix-rotations",
+        ],
+    );
+    // with --fix-rotations: a warning, and the run goes on
+    let out = ra6d_in(Some(t.path()), &["eval", "--fix-rotations"]);
+    out.expect_code(0);
+    assert!(
+        out.stderr.contains("warning") && out.stderr.contains("nearest rotation"),
+        "{}",
+        out.stderr
+    );
+}
+
+#[test]
+fn unknown_object_name() {
+    let t = eval_fixture();
+    expect_eval_error(
+        t.path(),
+        &["--objects", "cube,dog"],
+        &[
+            "models_info.json",
+            "--objects",
+            "unknown object \"dog\"",
+            "cube (1)",
+        ],
+    );
+}
+
+#[test]
+fn scene_gt_not_json() {
+    let t = eval_fixture();
+    std::fs::write(t.path().join("test/000001/scene_gt.json"), "[1, 2").unwrap();
+    expect_eval_error(t.path(), &[], &["test/000001/scene_gt.json"]);
+}
+
+#[test]
+fn ply_with_wrong_vertex_count() {
+    let t = eval_fixture();
+    let p = t.path().join("models/obj_000001.ply");
+    let bytes = std::fs::read(&p).unwrap();
+    let text = String::from_utf8_lossy(&bytes).into_owned();
+    let fixed = text.replacen("element vertex 8", "element vertex 9", 1);
+    let header_len = text.find("end_header\n").unwrap() + "end_header\n".len();
+    let mut out = fixed.as_bytes()[..header_len].to_vec();
+    out.extend_from_slice(&bytes[header_len..]);
+    std::fs::write(&p, out).unwrap();
+    expect_eval_error(t.path(), &[], &["obj_000001.ply", "element"]);
+    let i = ra6d(&["inspect", s(&p)]);
+    i.expect_code(2);
+    assert!(i.stderr.contains("obj_000001.ply"), "{}", i.stderr);
+}
+
+#[test]
+fn no_predictions_found() {
+    let t = eval_fixture();
+    std::fs::remove_file(t.path().join("predictions/p.csv")).unwrap();
+    expect_eval_error(t.path(), &[], &["predictions", "--predictions"]);
+}
+
+#[test]
+fn truncated_png() {
+    let t = tempfile::tempdir().unwrap();
+    let p = t.path().join("000000.png");
+    ra6d::io::png::write_rgb(
+        &p,
+        &ra6d::image::RgbImage::filled(ra6d::image::ImageSize::new(40, 30), 7),
+    )
+    .unwrap();
+    let b = std::fs::read(&p).unwrap();
+    std::fs::write(&p, &b[..b.len() / 2]).unwrap();
+    let out = ra6d(&["inspect", "--as", "rgb", s(&p)]);
+    out.expect_code(2);
+    assert!(
+        out.stderr.contains("000000.png") && out.stdout.is_empty(),
+        "{}",
+        out.stderr
+    );
+}
+
+#[test]
+fn eight_bit_depth_png() {
+    let t = tempfile::tempdir().unwrap();
+    let p = t.path().join("depth.png");
+    ra6d::io::png::write_gray(
+        &p,
+        &ra6d::image::GrayImage::filled(ra6d::image::ImageSize::new(4, 4), 1),
+    )
+    .unwrap();
+    let out = ra6d(&["inspect", "--as", "depth", s(&p)]);
+    out.expect_code(2);
+    assert!(
+        out.stderr.contains("depth.png") && out.stderr.contains("16-bit"),
+        "{}",
+        out.stderr
+    );
+}
+
+#[test]
+fn exr_with_two_channels() {
+    use exr::prelude::*;
+    let t = tempfile::tempdir().unwrap();
+    let p = t.path().join("attention.exr");
+    let a = AnyChannel::new("A", FlatSamples::F32(vec![0.0; 4]));
+    let b = AnyChannel::new("Y", FlatSamples::F32(vec![1.0; 4]));
+    let layer = Layer::new(
+        (2, 2),
+        LayerAttributes::default(),
+        Encoding::default(),
+        AnyChannels::sort(SmallVec::from_vec(vec![a, b])),
+    );
+    Image::from_layer(layer).write().to_file(&p).unwrap();
+    let out = ra6d(&["inspect", s(&p)]);
+    out.expect_code(2);
+    assert!(
+        out.stderr.contains("attention.exr") && out.stderr.contains("channels"),
+        "{}",
+        out.stderr
+    );
+}
+
+#[test]
+fn inspect_describes_good_files() {
+    let t = crate::util::sample_copy();
+    let d = t.path().join("test/000001/clean/depth/000000.png");
+    let m = t.path().join("models/obj_000001.ply");
+    let out = ra6d(&["inspect", "--format", "json", s(&d), s(&m)]);
+    out.expect_code(0);
+    let lines: Vec<serde_json::Value> = out
+        .stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines[0]["kind"], "depth");
+    assert_eq!(lines[0]["size"], "160x120");
+    assert_eq!(lines[1]["kind"], "ply");
+}
+
+#[test]
+fn usage_errors_exit_2() {
+    let out = ra6d(&["eval", "--threshold", "abc"]);
+    out.expect_code(2);
+    let out = ra6d(&["frobnicate"]);
+    out.expect_code(2);
+    ra6d(&["--help"]).expect_code(0);
+}

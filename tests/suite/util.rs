@@ -1,0 +1,75 @@
+//! Helpers: run the binary, capture its output, compare files.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// Output of one run of `ra6d`.
+#[derive(Debug)]
+pub struct Out {
+    pub code: i32,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+impl Out {
+    /// Asserts the exit status, showing the output when it differs.
+    pub fn expect_code(&self, code: i32) -> &Self {
+        assert_eq!(
+            self.code, code,
+            "exit status\nstdout:\n{}\nstderr:\n{}",
+            self.stdout, self.stderr
+        );
+        self
+    }
+}
+
+/// Runs `ra6d args…` in `cwd` (default: the crate root).
+pub fn ra6d_in(cwd: Option<&Path>, args: &[&str]) -> Out {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_ra6d"));
+    cmd.args(args);
+    if let Some(d) = cwd {
+        cmd.current_dir(d);
+    }
+    let o = cmd.output().expect("run ra6d");
+    Out {
+        code: o.status.code().unwrap_or(-1),
+        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
+    }
+}
+
+/// Runs `ra6d args…`.
+pub fn ra6d(args: &[&str]) -> Out {
+    ra6d_in(None, args)
+}
+
+/// Every file below `dir`, relative, sorted.
+pub fn files_below(dir: &Path) -> Vec<PathBuf> {
+    fn walk(base: &Path, d: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(base, &p, out);
+            } else {
+                out.push(p.strip_prefix(base).unwrap().to_path_buf());
+            }
+        }
+    }
+    let mut v = Vec::new();
+    walk(dir, dir, &mut v);
+    v.sort();
+    v
+}
+
+/// A fresh copy of the sample dataset in a temp dir (generated, not copied, so that
+/// tests do not depend on the checked-in files).
+pub fn sample_copy() -> tempfile::TempDir {
+    let t = tempfile::tempdir().unwrap();
+    crate::fixture::write_sample_dataset(t.path());
+    t
+}
+
+/// `p` as &str.
+pub fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}

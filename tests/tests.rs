@@ -1,0 +1,17 @@
+//! The integration test binary: drives the real `ra6d` binary on fixtures the tests make.
+
+#[path = "suite/fixture.rs"]
+mod fixture;
+#[path = "suite/util.rs"]
+mod util;
+
+#[path = "suite/bad_input.rs"]
+mod bad_input;
+#[path = "suite/eval.rs"]
+mod eval;
+#[path = "suite/sample_data.rs"]
+mod sample_data;
+#[path = "suite/table.rs"]
+mod table;
+#[path = "suite/validate.rs"]
+mod validate;
