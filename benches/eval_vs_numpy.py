@@ -108,6 +108,7 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--binary", default="target/release/ra6d")
     ap.add_argument("--keep", help="keep the dataset here")
+    ap.add_argument("--no-reference", action="store_true", help="time ra6d only")
     a = ap.parse_args()
     rng = np.random.default_rng(0)
     pts = lumpy_sphere()
@@ -124,6 +125,10 @@ def main():
                         "--errors", f"{root}/errors.csv", "--format", "json"], check=True, stdout=subprocess.DEVNULL)
         ra6d_times.append(time.perf_counter() - t0)
 
+    if a.no_reference:
+        print(json.dumps({"ra6d_s": ra6d_times, "ra6d_median_s": statistics.median(ra6d_times),
+                          "threads": os.environ.get("RAYON_NUM_THREADS", "all cores")}, indent=1))
+        return
     ref_times = []
     for _ in range(a.repeats):
         t0 = time.perf_counter()

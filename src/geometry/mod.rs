@@ -4,6 +4,7 @@
 //! 3×3 matrices mapping model frame to camera frame (`x_cam = R·x_model + t`).
 
 pub mod mesh;
+pub mod nearest;
 pub mod pose;
 
 pub use mesh::Mesh;

@@ -5,13 +5,14 @@
 //! bop_toolkit builds a KD-tree over the estimate-posed points for every estimate; here
 //! one tree over the model points in the model frame serves every estimate, because
 //! ‖R_g x + t_g − (R_e y + t_e)‖ = ‖R_eᵀ(R_g x + t_g − t_e) − y‖: the GT-posed points are
-//! mapped into the estimate's model frame and queried.
+//! mapped into the estimate's model frame and queried
+//! ([`crate::geometry::nearest::NearestIndex`]: a grid for near-surface queries in front of
+//! a kiddo KD-tree, exact either way).
 
 pub mod eval;
 
+use crate::geometry::nearest::NearestIndex;
 use crate::geometry::Pose;
-use kiddo::immutable::float::kdtree::ImmutableKdTree;
-use kiddo::SquaredEuclidean;
 use nalgebra::Point3;
 
 /// Upper end of the AUC threshold range, mm (10 cm, as FFB6D and the YCB toolbox).
@@ -38,10 +39,11 @@ impl Metric {
     }
 }
 
-/// Model points with a KD-tree over them (model frame), ready to score many poses.
+/// Model points with a nearest-neighbour index over them (model frame), ready to score
+/// many poses.
 pub struct ModelPoints {
     points: Vec<Point3<f64>>,
-    tree: ImmutableKdTree<f64, u32, 3, 32>,
+    index: NearestIndex,
 }
 
 impl std::fmt::Debug for ModelPoints {
@@ -53,11 +55,10 @@ impl std::fmt::Debug for ModelPoints {
 }
 
 impl ModelPoints {
-    /// Builds the tree over `points` (model frame, mm).
+    /// Builds the index over `points` (model frame, mm).
     pub fn new(points: Vec<Point3<f64>>) -> Self {
-        let coords: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
-        let tree = ImmutableKdTree::new_from_slice(&coords);
-        ModelPoints { points, tree }
+        let index = NearestIndex::new(&points);
+        ModelPoints { points, index }
     }
 
     /// The points.
@@ -96,10 +97,7 @@ impl ModelPoints {
             .iter()
             .map(|p| {
                 let q = r * p.coords + t;
-                self.tree
-                    .nearest_one::<SquaredEuclidean>(&[q.x, q.y, q.z])
-                    .distance
-                    .sqrt()
+                self.index.nearest_distance_squared(&[q.x, q.y, q.z]).sqrt()
             })
             .sum();
         sum / self.points.len() as f64
@@ -205,6 +203,70 @@ mod tests {
         assert_relative_eq!(mp.add(&est, &Pose::identity()), expected, epsilon = 1e-9);
         // the box is symmetric under that turn: ADD-S is 0
         assert_relative_eq!(mp.adds(&est, &Pose::identity()), 0.0, epsilon = 1e-9);
+    }
+
+    fn pose_from(ax: (f64, f64, f64), angle: f64, t: (f64, f64, f64)) -> Pose {
+        let axis = nalgebra::Unit::new_normalize(Vector3::new(ax.0, ax.1, ax.2 + 1e-6));
+        Pose::new(
+            *Rotation3::from_axis_angle(&axis, angle).matrix(),
+            Vector3::new(t.0, t.1, t.2),
+        )
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+        #[test]
+        fn add_invariants(
+            a in (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64), ang_a in -3.1..3.1f64,
+            ta in (-50.0..50.0f64, -50.0..50.0f64, 300.0..900.0f64),
+            b in (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64), ang_b in -3.1..3.1f64,
+            tb in (-50.0..50.0f64, -50.0..50.0f64, 300.0..900.0f64),
+        ) {
+            let pts: Vec<Point3<f64>> = (0..200)
+                .map(|i| {
+                    let f = i as f64;
+                    Point3::new(30.0 * (0.37 * f).sin(), 20.0 * (0.11 * f).cos(), 0.2 * f - 20.0)
+                })
+                .collect();
+            let mp = ModelPoints::new(pts);
+            let gt = pose_from(a, ang_a, ta);
+            let est = pose_from(b, ang_b, tb);
+            // ADD(p, p) = 0 and ADD-S(p, p) = 0
+            proptest::prop_assert!(mp.add(&gt, &gt).abs() < 1e-9);
+            proptest::prop_assert!(mp.adds(&gt, &gt).abs() < 1e-9);
+            // ADD-S ≤ ADD (the corresponding point is one candidate of the nearest search)
+            proptest::prop_assert!(mp.adds(&est, &gt) <= mp.add(&est, &gt) + 1e-9);
+            // the single-tree trick equals bop_toolkit's per-estimate computation
+            let posed_est: Vec<Point3<f64>> = mp.points().iter().map(|p| est.transform(p)).collect();
+            let direct: f64 = mp
+                .points()
+                .iter()
+                .map(|p| {
+                    let g = gt.transform(p);
+                    posed_est.iter().map(|e| (e - g).norm()).fold(f64::INFINITY, f64::min)
+                })
+                .sum::<f64>()
+                / mp.points().len() as f64;
+            proptest::prop_assert!((mp.adds(&est, &gt) - direct).abs() < 1e-9);
+            proptest::prop_assert!((mp.add(&est, &gt) - add(&est, &gt, mp.points())).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn adds_is_invariant_under_a_symmetry_of_the_mesh() {
+        // the box is symmetric under a half turn S about z: est ∘ S poses the same surface
+        let mp = ModelPoints::new(cube());
+        let s = Pose::new(
+            *Rotation3::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI).matrix(),
+            Vector3::zeros(),
+        );
+        let gt = pose_from((0.2, 0.5, 0.1), 0.7, (10.0, -4.0, 600.0));
+        let est = pose_from((0.3, 0.4, 0.2), 0.75, (12.0, -1.0, 604.0));
+        let a = mp.adds(&est, &gt);
+        let b = mp.adds(&est.compose(&s), &gt);
+        assert_relative_eq!(a, b, epsilon = 1e-9);
+        // while ADD sees the turn
+        assert!(mp.add(&est.compose(&s), &gt) > mp.add(&est, &gt) + 10.0);
     }
 
     #[test]
