@@ -23,5 +23,7 @@ pub mod io;
 pub mod metrics;
 pub mod progress;
 pub mod report;
+pub mod stats;
+pub mod synth;
 
 pub use error::{Error, Result};

@@ -11,6 +11,8 @@ mod bad_input;
 mod eval;
 #[path = "suite/sample_data.rs"]
 mod sample_data;
+#[path = "suite/synth.rs"]
+mod synth;
 #[path = "suite/table.rs"]
 mod table;
 #[path = "suite/validate.rs"]

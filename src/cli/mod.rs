@@ -4,6 +4,8 @@
 mod eval;
 mod inspect;
 mod progress;
+mod sheet;
+mod synth;
 mod table;
 mod validate;
 
@@ -48,6 +50,10 @@ enum Command {
     Table(table::Args),
     /// Describe dataset files (PNG, depth, EXR, PLY, OBJ) and check them.
     Inspect(inspect::Args),
+    /// Generate a paired clean/aerosol RGB-D benchmark with exact ground truth.
+    Synth(synth::Args),
+    /// Draw a contact sheet of frames (clean vs aerosol RGB, depth, optical depth).
+    Sheet(sheet::Args),
 }
 
 /// How chatty stderr is; handed to every subcommand.
@@ -101,6 +107,8 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         Command::Eval(a) => eval::run(a, ui),
         Command::Table(a) => table::run(a, ui),
         Command::Inspect(a) => inspect::run(a, ui),
+        Command::Synth(a) => synth::run(a, ui),
+        Command::Sheet(a) => sheet::run(a, ui),
     }
 }
 

@@ -122,6 +122,41 @@ impl Mesh {
         idx.into_iter().map(|i| self.vertices[i]).collect()
     }
 
+    /// `n` keypoints by farthest-point sampling over the vertices (FFB6D's scheme, with
+    /// the mesh vertices as the surface samples): the first is the vertex farthest from
+    /// the bounding-box centre, each next one the vertex farthest from those chosen.
+    /// Deterministic; fewer when the mesh has fewer vertices.
+    pub fn farthest_point_keypoints(&self, n: usize) -> Vec<Point3<f64>> {
+        let Some(bb) = self.aabb() else {
+            return Vec::new();
+        };
+        let c = bb.center();
+        let mut dist: Vec<f64> = self
+            .vertices
+            .iter()
+            .map(|p| (p - c).norm_squared())
+            .collect();
+        let mut out = Vec::with_capacity(n);
+        for _ in 0..n.min(self.vertices.len()) {
+            let (i, _) = dist
+                .iter()
+                .enumerate()
+                .fold(
+                    (0, f64::NEG_INFINITY),
+                    |a, (i, &d)| if d > a.1 { (i, d) } else { a },
+                );
+            let k = self.vertices[i];
+            out.push(k);
+            if out.len() == 1 {
+                dist.iter_mut().for_each(|d| *d = f64::INFINITY);
+            }
+            for (d, p) in dist.iter_mut().zip(&self.vertices) {
+                *d = d.min((p - k).norm_squared());
+            }
+        }
+        out
+    }
+
     /// Multiplies every coordinate by `s` (for example 1000 to turn metres into mm).
     pub fn scale(&mut self, s: f64) {
         for v in &mut self.vertices {
@@ -167,6 +202,37 @@ mod tests {
             .collect();
         assert_relative_eq!(diameter(&cube), 3f64.sqrt(), epsilon = 1e-12);
         assert_eq!(diameter(&[]), 0.0);
+    }
+
+    #[test]
+    fn farthest_point_keypoints_on_a_grid() {
+        // a 3×3×3 grid: first a corner (farthest from the centre), then the opposite
+        // corner; every later pick is at least as close to the chosen set as the last
+        let mesh = Mesh {
+            vertices: (0..27)
+                .map(|i| {
+                    Point3::new(
+                        (i % 3) as f64 - 1.0,
+                        ((i / 3) % 3) as f64 - 1.0,
+                        (i / 9) as f64 - 1.0,
+                    )
+                })
+                .collect(),
+            ..Mesh::default()
+        };
+        let k = mesh.farthest_point_keypoints(8);
+        assert_eq!(k.len(), 8);
+        assert!(k[0].coords.iter().all(|c| c.abs() == 1.0));
+        assert_relative_eq!(k[1], -k[0], epsilon = 0.0);
+        let mut last = f64::INFINITY;
+        for i in 1..k.len() {
+            let d = k[..i]
+                .iter()
+                .map(|p| (p - k[i]).norm())
+                .fold(f64::INFINITY, f64::min);
+            assert!(d > 0.0 && d <= last + 1e-12, "{i}: {d} after {last}");
+            last = d;
+        }
     }
 
     #[test]

@@ -35,6 +35,14 @@ where
         fill(&mut w)?;
         w.flush().map_err(|e| Error::io(path, e))?;
     }
+    // tempfile creates 0600 files; outputs are ordinary data files
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        tmp.as_file()
+            .set_permissions(std::fs::Permissions::from_mode(0o644))
+            .map_err(|e| Error::io(path, e))?;
+    }
     tmp.persist(path).map_err(|e| Error::io(path, e.error))?;
     Ok(())
 }

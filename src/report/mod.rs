@@ -3,6 +3,8 @@
 //!
 //! Compute, then render: [`Table`] holds cells; [`Table::render`] formats them.
 
+pub mod sheet;
+
 use crate::metrics::eval::EvalSummary;
 use serde_json::Value;
 

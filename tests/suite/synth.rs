@@ -1,0 +1,409 @@
+//! `ra6d synth`: exact ground truth, determinism, resumption, and the physics trends.
+
+use crate::util::{files_below, s};
+use nalgebra::{Point3, Vector3};
+use ra6d::camera::Intrinsics;
+use ra6d::geometry::{Mesh, Pose};
+use ra6d::image::ImageSize;
+use ra6d::synth::aerosol::{self, AerosolParams};
+use ra6d::synth::scene::SplitKind;
+use ra6d::synth::{builtin_asset, frame_seed, render_frame, Planes, RenderedFrame};
+use std::process::Command;
+
+/// Independent ground truth: cast a ray through every pixel (u, v) and intersect the
+/// posed mesh in 3-D (Möller–Trumbore); camera z of the nearest hit, 0 for none.
+fn raycast(mesh: &Mesh, pose: &Pose, k: &Intrinsics, size: ImageSize) -> Vec<f64> {
+    let pts: Vec<Point3<f64>> = mesh.vertices.iter().map(|p| pose.transform(p)).collect();
+    let tile = 16usize;
+    let (tw, th) = (size.width.div_ceil(tile), size.height.div_ceil(tile));
+    let mut bins: Vec<Vec<usize>> = vec![Vec::new(); tw * th];
+    for (fi, f) in mesh.faces.iter().enumerate() {
+        let q: Vec<(f64, f64)> = f
+            .iter()
+            .filter_map(|&i| k.project(&pts[i as usize]))
+            .collect();
+        if q.len() < 3 {
+            continue;
+        }
+        let (u0, u1) = q.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
+            (a.0.min(p.0), a.1.max(p.0))
+        });
+        let (v0, v1) = q.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
+            (a.0.min(p.1), a.1.max(p.1))
+        });
+        if u1 < 0.0 || v1 < 0.0 || u0 > size.width as f64 || v0 > size.height as f64 {
+            continue;
+        }
+        let (a, b) = (
+            (u0.max(0.0) as usize - 0) / tile,
+            (u1.min(size.width as f64 - 1.0).max(0.0) as usize) / tile,
+        );
+        let (c, d) = (
+            (v0.max(0.0) as usize) / tile,
+            (v1.min(size.height as f64 - 1.0).max(0.0) as usize) / tile,
+        );
+        for ty in c..=d {
+            for tx in a..=b {
+                bins[ty * tw + tx].push(fi);
+            }
+        }
+    }
+    let mut out = vec![0.0; size.area()];
+    for v in 0..size.height {
+        for u in 0..size.width {
+            let dir = Vector3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
+            let mut best = f64::INFINITY;
+            for &fi in &bins[(v / tile) * tw + u / tile] {
+                let f = mesh.faces[fi];
+                let (p0, p1, p2) = (pts[f[0] as usize], pts[f[1] as usize], pts[f[2] as usize]);
+                let (e1, e2) = (p1 - p0, p2 - p0);
+                let h = dir.cross(&e2);
+                let det = e1.dot(&h);
+                if det.abs() < 1e-12 {
+                    continue;
+                }
+                let sv = -p0.coords;
+                let bu = sv.dot(&h) / det;
+                let q = sv.cross(&e1);
+                let bv = dir.dot(&q) / det;
+                if bu < 0.0 || bv < 0.0 || bu + bv > 1.0 {
+                    continue;
+                }
+                let t = e2.dot(&q) / det;
+                if t > 0.0 && t < best {
+                    best = t;
+                }
+            }
+            if best.is_finite() {
+                out[v * size.width + u] = best;
+            }
+        }
+    }
+    out
+}
+
+const SIZE: ImageSize = ImageSize {
+    width: 320,
+    height: 240,
+};
+
+fn frame(name: &str, kind: SplitKind, im: u32, params: &AerosolParams) -> RenderedFrame {
+    let target = builtin_asset(name).unwrap();
+    let others: Vec<_> = ["cat", "glue", "ballvalve", "globevalve"]
+        .iter()
+        .filter(|n| **n != name)
+        .map(|n| builtin_asset(n).unwrap())
+        .collect();
+    let refs: Vec<&_> = others.iter().collect();
+    let split = if kind == SplitKind::Train {
+        "train"
+    } else {
+        "test"
+    };
+    render_frame(
+        &target,
+        &refs,
+        &Planes::new(),
+        kind,
+        SIZE,
+        params,
+        frame_seed(0, split, target.obj_id, im),
+    )
+}
+
+#[test]
+fn ground_truth_is_exact() {
+    let params = AerosolParams::default();
+    for name in ["cat", "glue", "ballvalve", "globevalve"] {
+        let r = frame(name, SplitKind::Train, 3, &params);
+        let mesh = builtin_asset(name).unwrap().mesh;
+        let z = raycast(&mesh, &r.frame.target_pose, &r.frame.k, SIZE);
+        let (mut inter, mut uni) = (0usize, 0usize);
+        let (mut n, mut sum, mut sum2, mut var_model, mut outliers) =
+            (0usize, 0.0, 0.0, 0.0, 0usize);
+        for i in 0..SIZE.area() {
+            let m = r.mask_visib.data()[i] > 0;
+            let g = z[i] > 0.0;
+            inter += usize::from(m && g);
+            uni += usize::from(m || g);
+            if m && g {
+                // the renderer's depth is the ray's
+                assert!(
+                    (f64::from(r.true_depth[i]) - z[i]).abs() < 0.05,
+                    "{name}: {} vs {}",
+                    r.true_depth[i],
+                    z[i]
+                );
+                let d = r.clean_depth.data()[i];
+                if d > 0 {
+                    // back-projected clean depth on the posed mesh, within the noise model
+                    let res = f64::from(d) - z[i];
+                    let sigma = aerosol::stereo_sigma_mm(z[i], r.frame.k.fx, &params);
+                    n += 1;
+                    sum += res;
+                    sum2 += res * res;
+                    var_model += sigma * sigma + 1.0 / 12.0;
+                    if res.abs() > 3.5 * sigma + 0.5 {
+                        outliers += 1;
+                    }
+                }
+            }
+        }
+        let iou = inter as f64 / uni as f64;
+        assert!(iou >= 0.99, "{name}: mask IoU {iou}");
+        assert!(n > 500, "{name}: only {n} object pixels with depth");
+        let (mean, var) = (sum / n as f64, sum2 / n as f64);
+        let ratio = (var / (var_model / n as f64)).sqrt();
+        assert!(mean.abs() < 0.15, "{name}: mean depth residual {mean} mm");
+        assert!(
+            (0.85..1.15).contains(&ratio),
+            "{name}: residual std / model std = {ratio}"
+        );
+        assert_eq!(
+            outliers, 0,
+            "{name}: residuals beyond 3.5σ (Irwin–Hall noise is bounded there)"
+        );
+    }
+}
+
+#[test]
+fn aerosol_trends_over_optical_depth_bins() {
+    let params = AerosolParams::default();
+    let (mut taus, mut rows) = (Vec::new(), Vec::new());
+    for (name, im) in [
+        ("cat", 0),
+        ("glue", 1),
+        ("ballvalve", 2),
+        ("globevalve", 3),
+        ("cat", 4),
+        ("glue", 5),
+    ] {
+        let r = frame(name, SplitKind::Test, im, &params);
+        let y = |img: &ra6d::image::RgbImage, i: usize| {
+            let p = &img.data()[3 * i..3 * i + 3];
+            0.299 * f64::from(p[0]) + 0.587 * f64::from(p[1]) + 0.114 * f64::from(p[2])
+        };
+        for i in 0..SIZE.area() {
+            let dc = r.clean_depth.data()[i];
+            if dc == 0 {
+                continue;
+            }
+            taus.push(f64::from(r.tau[i]));
+            rows.push((
+                f64::from(r.tau[i]),
+                dc,
+                r.aerosol_depth.data()[i],
+                y(&r.clean_rgb, i),
+                y(&r.aerosol_rgb, i),
+            ));
+        }
+    }
+    taus.sort_by(f64::total_cmp);
+    let bins = 5;
+    let edges: Vec<f64> = (1..bins).map(|b| taus[b * taus.len() / bins]).collect();
+    let bin_of = |t: f64| edges.iter().filter(|e| t >= **e).count();
+    let mut drop = vec![(0usize, 0usize); bins];
+    let mut err = vec![(0.0, 0usize); bins];
+    let mut lum: Vec<Vec<(f64, f64)>> = vec![Vec::new(); bins];
+    for &(t, dc, da, yc, ya) in &rows {
+        let b = bin_of(t);
+        drop[b].1 += 1;
+        if da == 0 {
+            drop[b].0 += 1;
+        } else {
+            err[b].0 += (f64::from(da) - f64::from(dc)).abs();
+            err[b].1 += 1;
+        }
+        lum[b].push((yc, ya));
+    }
+    let dropout: Vec<f64> = drop.iter().map(|(d, n)| *d as f64 / *n as f64).collect();
+    let error: Vec<f64> = err.iter().map(|(s, n)| s / *n as f64).collect();
+    // contrast kept: the slope of aerosol against clean luminance (I = J·t + A·(1 − t)
+    // has dI/dJ = t), which pooling pixels of several frames does not disturb
+    let contrast: Vec<f64> = lum
+        .iter()
+        .map(|l| {
+            let n = l.len() as f64;
+            let (mc, ma) = (
+                l.iter().map(|p| p.0).sum::<f64>() / n,
+                l.iter().map(|p| p.1).sum::<f64>() / n,
+            );
+            let cov: f64 = l.iter().map(|p| (p.0 - mc) * (p.1 - ma)).sum();
+            let var: f64 = l.iter().map(|p| (p.0 - mc).powi(2)).sum();
+            cov / var
+        })
+        .collect();
+    for b in 1..bins {
+        assert!(
+            dropout[b] > dropout[b - 1],
+            "dropout by τ bin {dropout:?} (edges {edges:?})"
+        );
+        assert!(error[b] > error[b - 1], "|Da − Dc| by τ bin {error:?}");
+        assert!(
+            contrast[b] < contrast[b - 1],
+            "contrast by τ bin {contrast:?}"
+        );
+    }
+}
+
+#[test]
+fn optical_depth_predicts_luminance_deviation() {
+    // Per frame, Spearman(τ, Y_aerosol − Y_clean) over all pixels, on the moderately
+    // dense test frames (median τ in [0.5, 1.5]) among the first 40 of one object. The
+    // deviation is (A − J)(1 − t): where a plume stands in front of brightly lit near
+    // surfaces (J close to A) it can fall below 0.8 on single frames; the test demands
+    // it of most frames and of the median (measured: 12 of 15 frames ≥ 0.8, median 0.90).
+    let params = AerosolParams::default();
+    let y = |img: &ra6d::image::RgbImage| -> Vec<f64> {
+        img.data()
+            .chunks(3)
+            .map(|p| 0.299 * f64::from(p[0]) + 0.587 * f64::from(p[1]) + 0.114 * f64::from(p[2]))
+            .collect()
+    };
+    let mut rhos = Vec::new();
+    for im in 0..40u32 {
+        let r = frame("ballvalve", SplitKind::Test, im, &params);
+        let t: Vec<f64> = r.tau.iter().map(|&v| f64::from(v)).collect();
+        let mut sorted = t.clone();
+        sorted.sort_by(f64::total_cmp);
+        if !(0.5..1.5).contains(&sorted[sorted.len() / 2]) {
+            continue;
+        }
+        let (yc, ya) = (y(&r.clean_rgb), y(&r.aerosol_rgb));
+        let dev: Vec<f64> = ya.iter().zip(&yc).map(|(a, c)| a - c).collect();
+        rhos.push(ra6d::stats::spearman(&t, &dev).unwrap());
+    }
+    assert!(
+        rhos.len() >= 8,
+        "only {} moderately dense frames",
+        rhos.len()
+    );
+    let passing = rhos.iter().filter(|r| **r >= 0.8).count();
+    let mut sorted = rhos.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    assert!(passing * 4 >= rhos.len() * 3, "ρ per frame: {rhos:?}");
+    assert!(median >= 0.85, "median ρ {median}: {rhos:?}");
+}
+
+fn synth(out: &std::path::Path, threads: &str, extra: &[&str]) -> String {
+    let mut args = vec![
+        "synth",
+        "--out",
+        s(out),
+        "--objects",
+        "cat,ballvalve",
+        "--frames",
+        "2",
+        "--size",
+        "160x120",
+        "--write-optical-depth",
+    ];
+    args.extend_from_slice(extra);
+    let o = Command::new(env!("CARGO_BIN_EXE_ra6d"))
+        .args(&args)
+        .env("RAYON_NUM_THREADS", threads)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn assert_same_tree(a: &std::path::Path, b: &std::path::Path) {
+    let fa = files_below(a);
+    assert_eq!(fa, files_below(b));
+    for f in &fa {
+        assert!(
+            std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
+            "{} differs",
+            f.display()
+        );
+    }
+}
+
+#[test]
+fn same_arguments_same_bytes_whatever_threads_and_resumption() {
+    let t = tempfile::tempdir().unwrap();
+    let (a, b) = (t.path().join("a"), t.path().join("b"));
+    synth(&a, "2", &[]);
+    synth(&b, "1", &[]);
+    assert_same_tree(&a, &b);
+    // a killed run: one frame without its record, one without an image
+    std::fs::remove_file(b.join("test/000006/.ra6d/000001.json")).unwrap();
+    std::fs::remove_file(b.join("train/000016/aerosol/rgb/000000.png")).unwrap();
+    let log = synth(&b, "2", &[]);
+    assert!(log.contains("2 frame pairs rendered, 6 kept"), "{log}");
+    assert_same_tree(&a, &b);
+    // the output validates
+    let v = crate::util::ra6d(&["validate", s(&a)]);
+    v.expect_code(0);
+    // another seed gives other frames
+    let c = t.path().join("c");
+    synth(&c, "2", &["--seed", "1"]);
+    assert_ne!(
+        std::fs::read(a.join("test/000006/aerosol/rgb/000000.png")).unwrap(),
+        std::fs::read(c.join("test/000006/aerosol/rgb/000000.png")).unwrap()
+    );
+}
+
+#[test]
+fn bad_synth_arguments_exit_2() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("x");
+    let r = crate::util::ra6d(&["synth", "--out", s(&out), "--objects", "dog"]);
+    r.expect_code(2);
+    assert!(
+        r.stderr.contains("unknown built-in object \"dog\""),
+        "{}",
+        r.stderr
+    );
+    let p = t.path().join("p.json");
+    std::fs::write(&p, "{\"noise_amount\": 3}").unwrap();
+    let r = crate::util::ra6d(&["synth", "--out", s(&out), "--params", s(&p)]);
+    r.expect_code(2);
+    assert!(r.stderr.contains("noise_amount"), "{}", r.stderr);
+    std::fs::write(&p, "{\"densty\": 3}").unwrap();
+    let r = crate::util::ra6d(&["synth", "--out", s(&out), "--params", s(&p)]);
+    r.expect_code(2);
+    assert!(
+        r.stderr.contains("p.json") && r.stderr.contains("densty"),
+        "{}",
+        r.stderr
+    );
+    let r = crate::util::ra6d(&["synth", "--out", s(&out), "--size", "64"]);
+    r.expect_code(2);
+    assert!(!out.join("train").exists());
+}
+
+#[test]
+fn user_mesh_is_added() {
+    let t = tempfile::tempdir().unwrap();
+    let obj = t.path().join("wedge.obj");
+    std::fs::write(
+        &obj,
+        "v 0 0 0\nv 0.1 0 0\nv 0 0.08 0\nv 0 0 0.06\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
+    )
+    .unwrap();
+    let out = t.path().join("d");
+    let r = crate::util::ra6d(&[
+        "synth",
+        "--out",
+        s(&out),
+        "--objects",
+        "none",
+        "--mesh",
+        s(&obj),
+        "--name",
+        "wedge",
+        "--mesh-scale",
+        "1000",
+        "--frames",
+        "1",
+        "--size",
+        "160x120",
+    ]);
+    r.expect_code(0);
+    let info = std::fs::read_to_string(out.join("models/models_info.json")).unwrap();
+    assert!(info.contains("\"name\":\"wedge\""), "{info}");
+    crate::util::ra6d(&["validate", s(&out)]).expect_code(0);
+}
