@@ -35,7 +35,7 @@ fn raycast(mesh: &Mesh, pose: &Pose, k: &Intrinsics, size: ImageSize) -> Vec<f64
             continue;
         }
         let (a, b) = (
-            (u0.max(0.0) as usize - 0) / tile,
+            (u0.max(0.0) as usize) / tile,
             (u1.min(size.width as f64 - 1.0).max(0.0) as usize) / tile,
         );
         let (c, d) = (
@@ -121,24 +121,24 @@ fn ground_truth_is_exact() {
         let (mut inter, mut uni) = (0usize, 0usize);
         let (mut n, mut sum, mut sum2, mut var_model, mut outliers) =
             (0usize, 0.0, 0.0, 0.0, 0usize);
-        for i in 0..SIZE.area() {
+        for (i, &zi) in z.iter().enumerate() {
             let m = r.mask_visib.data()[i] > 0;
-            let g = z[i] > 0.0;
+            let g = zi > 0.0;
             inter += usize::from(m && g);
             uni += usize::from(m || g);
             if m && g {
                 // the renderer's depth is the ray's
                 assert!(
-                    (f64::from(r.true_depth[i]) - z[i]).abs() < 0.05,
+                    (f64::from(r.true_depth[i]) - zi).abs() < 0.05,
                     "{name}: {} vs {}",
                     r.true_depth[i],
-                    z[i]
+                    zi
                 );
                 let d = r.clean_depth.data()[i];
                 if d > 0 {
                     // back-projected clean depth on the posed mesh, within the noise model
-                    let res = f64::from(d) - z[i];
-                    let sigma = aerosol::stereo_sigma_mm(z[i], r.frame.k.fx, &params);
+                    let res = f64::from(d) - zi;
+                    let sigma = aerosol::stereo_sigma_mm(zi, r.frame.k.fx, &params);
                     n += 1;
                     sum += res;
                     sum2 += res * res;
