@@ -31,7 +31,7 @@ pub struct AerosolParams {
     pub plume_extinction: f64,
     /// Plume radius at its source (m).
     pub plume_radius: f64,
-    /// Radius growth per metre of rise.
+    /// Radius growth per unit of rise (m per m).
     pub plume_spread: f64,
     /// Height a plume rises to (m).
     pub plume_rise: f64,
@@ -91,7 +91,7 @@ impl Default for AerosolParams {
             plumes_max: 4,
             plume_extinction: 4.0,
             plume_radius: 0.07,
-            plume_spread: 0.5,
+            plume_spread: 0.075,
             plume_rise: 1.0,
             plume_drift: 0.35,
             background_extinction: 0.6,

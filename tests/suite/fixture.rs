@@ -1,6 +1,6 @@
-//! Test fixtures made by code: small meshes, a tiny z-buffer renderer, and the
-//! generator of the shipped `sample_data/` (a paired clean/aerosol dataset of two
-//! simple objects with perturbed-GT predictions).
+//! Test fixtures made by code: small meshes, a tiny z-buffer renderer, a tiny paired
+//! dataset of two simple objects, and GT-noise predictions (also used for the shipped
+//! `sample_data/`).
 
 use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
 use ra6d::camera::Intrinsics;
@@ -247,8 +247,9 @@ fn sample_objects() -> Vec<SampleObject> {
     ]
 }
 
-/// Writes the sample dataset into `root` (which should be empty). Deterministic.
-pub fn write_sample_dataset(root: &Path) {
+/// Writes a tiny test dataset (two simple objects, 160×120, a stand-in aerosol) into
+/// `root`, with GT-noise predictions. Deterministic; fast enough for every test.
+pub fn write_tiny_dataset(root: &Path) {
     let objects = sample_objects();
     let k = sample_intrinsics();
     let size = SAMPLE_SIZE;
@@ -287,8 +288,6 @@ pub fn write_sample_dataset(root: &Path) {
     }
     bop::write_id_map(&root.join("models/models_info.json"), &info).unwrap();
 
-    let mut small = Vec::new();
-    let mut large = Vec::new();
     for (si, o) in objects.iter().enumerate() {
         let scene_id = si as u32 + 1;
         let dir = root.join(format!("test/{scene_id:06}"));
@@ -379,33 +378,56 @@ pub fn write_sample_dataset(root: &Path) {
                     ..GtInfoEntry::default()
                 }],
             );
-            // predictions: GT perturbed by small / large noise; one large-noise frame missing
-            let mut prng =
-                ChaCha8Rng::seed_from_u64(77 + 1000 * u64::from(scene_id) + u64::from(im));
-            for (out, sig_deg, sig_mm) in [(&mut small, 2.0, 3.0), (&mut large, 12.0, 25.0)] {
-                if sig_deg > 10.0 && im == 2 {
-                    continue;
-                }
-                let r = small_rotation(&mut prng, sig_deg) * pose.r;
-                let t = pose.t
-                    + Vector3::new(
-                        prng.random_range(-1.0..1.0),
-                        prng.random_range(-1.0..1.0),
-                        prng.random_range(-1.0..1.0),
-                    ) * sig_mm;
-                out.push(Estimate {
-                    scene_id,
-                    im_id: im,
-                    obj_id: o.id,
-                    score: 0.9,
-                    pose: Pose::new(r, t),
-                    time: 0.05,
-                });
-            }
         }
         bop::write_id_map(&dir.join("scene_camera.json"), &cams).unwrap();
         bop::write_id_map(&dir.join("scene_gt.json"), &gts).unwrap();
         bop::write_id_map(&dir.join("scene_gt_info.json"), &infos).unwrap();
+    }
+    write_gt_noise_predictions(root, "test");
+}
+
+/// Writes `predictions/gt-noise-{small,large}.csv` (+ sidecars) for `split`: the ground
+/// truth perturbed by seeded noise (small: up to 2° / 3 mm; large: up to 12° / 25 mm, and
+/// about a third of the instances without an estimate). Not the output of any model.
+pub fn write_gt_noise_predictions(root: &Path, split: &str) {
+    let ds = ra6d::dataset::Dataset::open(root).unwrap();
+    let mut small = Vec::new();
+    let mut large = Vec::new();
+    for scene in ds.scenes(split).unwrap() {
+        let gt = bop::read_scene_gt(&scene.gt_path()).unwrap();
+        for (im, list) in gt {
+            for (k, g) in list.iter().enumerate() {
+                let pose = g.pose();
+                let mut prng = ChaCha8Rng::seed_from_u64(
+                    77 + 1000 * u64::from(scene.id) + 10 * u64::from(im) + k as u64,
+                );
+                for (large_noise, sig_deg, sig_mm) in [(false, 2.0, 3.0), (true, 12.0, 25.0)] {
+                    if large_noise && (scene.id + im) % 3 == 2 {
+                        continue;
+                    }
+                    let r = small_rotation(&mut prng, sig_deg) * pose.r;
+                    let t = pose.t
+                        + Vector3::new(
+                            prng.random_range(-1.0..1.0),
+                            prng.random_range(-1.0..1.0),
+                            prng.random_range(-1.0..1.0),
+                        ) * sig_mm;
+                    let e = Estimate {
+                        scene_id: scene.id,
+                        im_id: im,
+                        obj_id: g.obj_id,
+                        score: 0.9,
+                        pose: Pose::new(r, t),
+                        time: 0.05,
+                    };
+                    if large_noise {
+                        large.push(e);
+                    } else {
+                        small.push(e);
+                    }
+                }
+            }
+        }
     }
     results::write_estimates(&root.join("predictions/gt-noise-small.csv"), &small).unwrap();
     results::write_estimates(&root.join("predictions/gt-noise-large.csv"), &large).unwrap();
@@ -428,7 +450,7 @@ pub fn write_sample_dataset(root: &Path) {
         &root.join("predictions/gt-noise-large.csv.json"),
         sidecar(
             "GT + large noise",
-            "up to 12 deg / 25 mm, one frame per object missing",
+            "up to 12 deg / 25 mm, about a third of the instances missing",
         )
         .as_bytes(),
     )

@@ -1,21 +1,36 @@
-//! `sample_data/` is exactly what the fixture generator writes.
+//! `sample_data/` is exactly what `ra6d synth` and the GT-noise predictions write.
 //!
 //! Regenerate with `RA6D_WRITE_SAMPLE_DATA=1 cargo test --release --test tests sample_data`.
 
 use crate::util::{files_below, ra6d};
 use std::path::Path;
 
+/// The arguments that made `sample_data/` (after `--out DIR`).
+pub const SAMPLE_SYNTH_ARGS: [&str; 2] = ["--frames", "1"];
+
+fn write_sample(dir: &Path) {
+    let mut args = vec!["-q", "synth", "--out", dir.to_str().unwrap()];
+    args.extend_from_slice(&SAMPLE_SYNTH_ARGS);
+    ra6d(&args).expect_code(0);
+    crate::fixture::write_gt_noise_predictions(dir, "test");
+}
+
 #[test]
 fn sample_data_regenerates_byte_identical() {
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("sample_data");
     if std::env::var_os("RA6D_WRITE_SAMPLE_DATA").is_some() {
-        for sub in ["models", "test", "predictions"] {
-            let _ = std::fs::remove_dir_all(shipped.join(sub));
+        for entry in std::fs::read_dir(&shipped).unwrap() {
+            let p = entry.unwrap().path();
+            if p.is_dir() {
+                std::fs::remove_dir_all(&p).unwrap();
+            } else if p.file_name().is_some_and(|n| n != "README.md") {
+                std::fs::remove_file(&p).unwrap();
+            }
         }
-        crate::fixture::write_sample_dataset(&shipped);
+        write_sample(&shipped);
     }
     let fresh = tempfile::tempdir().unwrap();
-    crate::fixture::write_sample_dataset(fresh.path());
+    write_sample(fresh.path());
     let generated = files_below(fresh.path());
     let mut on_disk = files_below(&shipped);
     on_disk.retain(|p| p != Path::new("README.md"));
@@ -28,19 +43,13 @@ fn sample_data_regenerates_byte_identical() {
         let b = std::fs::read(shipped.join(f)).unwrap();
         assert!(a == b, "{} differs from a fresh generation", f.display());
     }
-    // writing twice gives the same bytes (no time stamps, no unseeded randomness)
-    let again = tempfile::tempdir().unwrap();
-    crate::fixture::write_sample_dataset(again.path());
-    for f in &generated {
-        assert_eq!(
-            std::fs::read(fresh.path().join(f)).unwrap(),
-            std::fs::read(again.path().join(f)).unwrap()
-        );
-    }
 }
 
 #[test]
 fn shipped_sample_data_validates_and_scores() {
+    if std::env::var_os("RA6D_WRITE_SAMPLE_DATA").is_some() {
+        return; // the other test is rewriting sample_data/ right now
+    }
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("sample_data");
     let v = ra6d(&["validate", shipped.to_str().unwrap()]);
     v.expect_code(0);
@@ -57,6 +66,6 @@ fn shipped_sample_data_validates_and_scores() {
     for line in e.stdout.lines() {
         let j: serde_json::Value = serde_json::from_str(line).unwrap();
         assert_eq!(j["schema_version"], 1);
-        assert_eq!(j["objects"].as_array().unwrap().len(), 2);
+        assert_eq!(j["objects"].as_array().unwrap().len(), 4);
     }
 }

@@ -61,11 +61,10 @@ pub fn files_below(dir: &Path) -> Vec<PathBuf> {
     v
 }
 
-/// A fresh copy of the sample dataset in a temp dir (generated, not copied, so that
-/// tests do not depend on the checked-in files).
+/// A fresh tiny dataset in a temp dir (see `fixture::write_tiny_dataset`).
 pub fn sample_copy() -> tempfile::TempDir {
     let t = tempfile::tempdir().unwrap();
-    crate::fixture::write_sample_dataset(t.path());
+    crate::fixture::write_tiny_dataset(t.path());
     t
 }
 
