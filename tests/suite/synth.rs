@@ -250,9 +250,9 @@ fn aerosol_trends_over_optical_depth_bins() {
 fn optical_depth_predicts_luminance_deviation() {
     // Per frame, Spearman(τ, Y_aerosol − Y_clean) over all pixels, on the moderately
     // dense test frames (median τ in [0.5, 1.5]) among the first 40 of one object. The
-    // deviation is (A − J)(1 − t): where a plume stands in front of brightly lit near
-    // surfaces (J close to A) it can fall below 0.8 on single frames; the test demands
-    // it of most frames and of the median (measured: 12 of 15 frames ≥ 0.8, median 0.90).
+    // deviation is (A − J)(1 − t), so bright surfaces (J near A) weaken it; with the
+    // default lighting every such frame reaches 0.8 (measured: 15 frames, 0.81–0.98,
+    // median 0.95).
     let params = AerosolParams::default();
     let y = |img: &ra6d::image::RgbImage| -> Vec<f64> {
         img.data()
@@ -273,17 +273,13 @@ fn optical_depth_predicts_luminance_deviation() {
         let dev: Vec<f64> = ya.iter().zip(&yc).map(|(a, c)| a - c).collect();
         rhos.push(ra6d::stats::spearman(&t, &dev).unwrap());
     }
+    eprintln!("Spearman(tau, dY) per moderately dense frame: {rhos:?}");
     assert!(
         rhos.len() >= 8,
         "only {} moderately dense frames",
         rhos.len()
     );
-    let passing = rhos.iter().filter(|r| **r >= 0.8).count();
-    let mut sorted = rhos.clone();
-    sorted.sort_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
-    assert!(passing * 4 >= rhos.len() * 3, "ρ per frame: {rhos:?}");
-    assert!(median >= 0.85, "median ρ {median}: {rhos:?}");
+    assert!(rhos.iter().all(|r| *r >= 0.8), "ρ per frame: {rhos:?}");
 }
 
 fn synth(out: &std::path::Path, threads: &str, extra: &[&str]) -> String {
