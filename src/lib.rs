@@ -14,7 +14,9 @@
 //! `x_cam = R·x_model + t`, depth PNGs × `depth_scale` = mm, intrinsics as `cam_K`.
 #![deny(missing_docs)]
 
+pub mod attention;
 pub mod camera;
+pub mod correlate;
 pub mod dataset;
 pub mod error;
 pub mod geometry;

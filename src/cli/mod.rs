@@ -1,6 +1,8 @@
 //! Command-line interface: the `Cli` definition, one module per subcommand, progress
 //! bars and output helpers. Data goes to stdout; logs, warnings and progress to stderr.
 
+mod correlate;
+mod dehaze;
 mod eval;
 mod inspect;
 mod progress;
@@ -54,6 +56,10 @@ enum Command {
     Synth(synth::Args),
     /// Draw a contact sheet of frames (clean vs aerosol RGB, depth, optical depth).
     Sheet(sheet::Args),
+    /// Restored images and attention maps (DCP, CAP or the pair-derived target).
+    Dehaze(dehaze::Args),
+    /// Spearman correlation between attention and depth error (the paper's Fig. 2).
+    Correlate(correlate::Args),
 }
 
 /// How chatty stderr is; handed to every subcommand.
@@ -109,6 +115,8 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         Command::Inspect(a) => inspect::run(a, ui),
         Command::Synth(a) => synth::run(a, ui),
         Command::Sheet(a) => sheet::run(a, ui),
+        Command::Dehaze(a) => dehaze::run(a, ui),
+        Command::Correlate(a) => correlate::run(a, ui),
     }
 }
 

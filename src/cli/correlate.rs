@@ -1,0 +1,131 @@
+//! `ra6d correlate`: does attention predict depth error?
+
+use super::{Status, Ui};
+use ra6d::correlate::{correlate, AttentionSource, CorrelateConfig, Missing, Report};
+use ra6d::dataset::Dataset;
+use ra6d::report::{Align, Cell, Table, TableFormat};
+use std::path::PathBuf;
+
+/// Spearman correlation between attention and depth error e = |D_aerosol − D_clean| (the
+/// paper's Fig. 2), per object and pooled, over whole scenes and inside the target masks.
+///
+/// Per row: the per-pixel ρ (exact average ranks for ties), a 95 % bootstrap interval
+/// resampling frames (the pooled sample's ranks are kept within each replicate), and the
+/// binned ρ of the paper's form — attention rounded to the nearest of 0, 1/(B−1), …, 1,
+/// ρ between the level and the level's mean error over non-empty levels. A missing
+/// aerosol reading counts literally (error = clean depth) unless --missing exclude.
+#[derive(Debug, clap::Args)]
+#[command(long_about)]
+pub struct Args {
+    /// The dataset folder.
+    #[arg(long, default_value = ".")]
+    dataset: PathBuf,
+    /// The split.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Objects (names or ids); default all.
+    #[arg(long, value_name = "LIST")]
+    objects: Option<String>,
+    /// Attention: the maps `ra6d dehaze` wrote, or the pair-derived target.
+    #[arg(long, value_enum, default_value_t = Source::Files)]
+    attention: Source,
+    /// A missing aerosol reading: counted literally (error = clean depth) or excluded.
+    #[arg(long, value_enum, default_value_t = MissingArg::Literal)]
+    missing: MissingArg,
+    /// Attention levels of the binned coefficient.
+    #[arg(long, default_value_t = 11)]
+    bins: usize,
+    /// Bootstrap replicates (frames resampled).
+    #[arg(long, default_value_t = 1000)]
+    bootstrap: usize,
+    /// Bootstrap seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Source {
+    Files,
+    Target,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum MissingArg {
+    Literal,
+    Exclude,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Format {
+    Table,
+    Csv,
+    Json,
+}
+
+fn table(rep: &Report, raw: bool) -> Table {
+    let f = |v: Option<f64>| -> Cell {
+        match v {
+            Some(x) if raw => Cell::from(format!("{x}")),
+            Some(x) => Cell::from(format!("{x:.4}")),
+            None => Cell::from(if raw { "" } else { "–" }),
+        }
+    };
+    let header: Vec<String> = ["scope", "object", "frames", "pixels", "spearman", "ci95_low", "ci95_high", "spearman_binned"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let mut align = vec![Align::Left, Align::Left];
+    align.extend(std::iter::repeat_n(Align::Right, 6));
+    let rows = rep
+        .rows
+        .iter()
+        .map(|r| {
+            vec![
+                Cell::from(r.scope.as_str()),
+                Cell::from(r.object.as_str()),
+                Cell::from(r.frames.to_string()),
+                Cell::from(r.pixels.to_string()),
+                f(r.spearman),
+                f(r.ci95.map(|c| c[0])),
+                f(r.ci95.map(|c| c[1])),
+                f(r.spearman_binned),
+            ]
+        })
+        .collect();
+    Table { header, align, rows }
+}
+
+pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
+    let ds = Dataset::open(&args.dataset)?;
+    let objects = match &args.objects {
+        Some(s) => ds.resolve_objects(s)?,
+        None => ds.models.keys().copied().collect(),
+    };
+    let cfg = CorrelateConfig {
+        split: args.split.clone(),
+        objects,
+        source: match args.attention {
+            Source::Files => AttentionSource::Files,
+            Source::Target => AttentionSource::Target,
+        },
+        missing: match args.missing {
+            MissingArg::Literal => Missing::Literal,
+            MissingArg::Exclude => Missing::Exclude,
+        },
+        bins: args.bins,
+        bootstrap: args.bootstrap,
+        seed: args.seed,
+    };
+    let bar = ui.progress();
+    let rep = correlate(&ds, &cfg, &bar)?;
+    let text = match args.format {
+        Format::Json => serde_json::to_string_pretty(&rep)? + "\n",
+        Format::Table => table(&rep, false).render(TableFormat::Text),
+        Format::Csv => table(&rep, true).render(TableFormat::Csv),
+    };
+    super::print_stdout(&text)?;
+    Ok(Status::Ok)
+}

@@ -1,0 +1,80 @@
+//! `ra6d dehaze`: restored images and attention maps for a dataset's aerosol frames.
+
+use super::{Status, Ui};
+use ra6d::attention::run::{dehaze_dataset, DehazeConfig, Method};
+use ra6d::attention::{CapParams, DcpParams};
+use ra6d::dataset::Dataset;
+use std::path::PathBuf;
+
+/// Write `aerosol/restored/*.png` and `aerosol/attention/*.exr` (one float32 channel `Y`,
+/// [0, 1], high = unreliable) for every frame of a split.
+///
+/// Methods: `dcp` (dark channel prior, 15×15 patch, ω 0.95, t0 0.1, guided filter r 60),
+/// `cap` (colour attenuation prior), `target` (the pair-derived target Y_aerosol −
+/// Y_clean, min-max normalised; attention only, needs the clean half). Frames are done in
+/// parallel; existing outputs are kept unless --force. A bad frame is reported and the
+/// others go on; the exit status is 2 if any failed.
+#[derive(Debug, clap::Args)]
+#[command(long_about)]
+pub struct Args {
+    /// The dataset folder.
+    #[arg(long, default_value = ".")]
+    dataset: PathBuf,
+    /// The split.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Objects whose frames to process (names or ids); default all.
+    #[arg(long, value_name = "LIST")]
+    objects: Option<String>,
+    /// Attention source.
+    #[arg(long, value_enum)]
+    method: MethodArg,
+    /// Redo frames whose outputs exist.
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum MethodArg {
+    Dcp,
+    Cap,
+    Target,
+}
+
+pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
+    let ds = Dataset::open(&args.dataset)?;
+    let objects = match &args.objects {
+        Some(s) => ds.resolve_objects(s)?,
+        None => Vec::new(),
+    };
+    let method = match args.method {
+        MethodArg::Dcp => Method::Dcp(DcpParams::default()),
+        MethodArg::Cap => Method::Cap(CapParams::default()),
+        MethodArg::Target => Method::Target,
+    };
+    let cfg = DehazeConfig {
+        split: args.split.clone(),
+        objects,
+        method,
+        force: args.force,
+    };
+    let bar = ui.progress();
+    let t0 = std::time::Instant::now();
+    let rep = dehaze_dataset(&ds, &cfg, &bar)?;
+    for e in &rep.failed {
+        eprintln!("error: {e}");
+    }
+    ui.info(format!(
+        "{}: {} frames dehazed, {} kept, {} failed, in {:.1} s",
+        args.dataset.display(),
+        rep.done,
+        rep.kept,
+        rep.failed.len(),
+        t0.elapsed().as_secs_f64()
+    ));
+    if rep.failed.is_empty() {
+        Ok(Status::Ok)
+    } else {
+        anyhow::bail!("{} frame(s) failed", rep.failed.len())
+    }
+}
