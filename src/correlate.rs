@@ -146,7 +146,13 @@ pub fn frame_samples(
     out
 }
 
-fn load_frame(scene: &Scene, im: u32, depth_scale: f64, cfg: &CorrelateConfig, frame: u16) -> Result<FrameSamples> {
+fn load_frame(
+    scene: &Scene,
+    im: u32,
+    depth_scale: f64,
+    cfg: &CorrelateConfig,
+    frame: u16,
+) -> Result<FrameSamples> {
     let clean_path = scene.depth_path(Condition::Clean, im);
     if !clean_path.exists() {
         return Err(Error::invalid(
@@ -173,7 +179,11 @@ fn load_frame(scene: &Scene, im: u32, depth_scale: f64, cfg: &CorrelateConfig, f
                 return Err(Error::invalid(
                     scene.rgb_path(Condition::Aerosol, im),
                     "size",
-                    format!("RGB sizes {} / {} differ from the depth ({size})", c.size(), a.size()),
+                    format!(
+                        "RGB sizes {} / {} differ from the depth ({size})",
+                        c.size(),
+                        a.size()
+                    ),
                 ));
             }
             crate::attention::target(&c, &a)
@@ -189,7 +199,11 @@ fn load_frame(scene: &Scene, im: u32, depth_scale: f64, cfg: &CorrelateConfig, f
             }
             let m = exr::read_float_map(&p)?;
             if m.size() != size {
-                return Err(Error::invalid(&p, "size", format!("{} differs from the depth ({size})", m.size())));
+                return Err(Error::invalid(
+                    &p,
+                    "size",
+                    format!("{} differs from the depth ({size})", m.size()),
+                ));
             }
             m
         }
@@ -198,16 +212,35 @@ fn load_frame(scene: &Scene, im: u32, depth_scale: f64, cfg: &CorrelateConfig, f
     let mask = if mask_path.exists() {
         let m = png::read_mask(&mask_path)?;
         if m.size() != size {
-            return Err(Error::invalid(&mask_path, "size", format!("{} differs from the depth ({size})", m.size())));
+            return Err(Error::invalid(
+                &mask_path,
+                "size",
+                format!("{} differs from the depth ({size})", m.size()),
+            ));
         }
         Some(m)
     } else {
         None
     };
-    Ok(frame_samples(&clean, &aerosol, &attention, mask.as_ref(), cfg.missing, cfg.bins, frame))
+    Ok(frame_samples(
+        &clean,
+        &aerosol,
+        &attention,
+        mask.as_ref(),
+        cfg.missing,
+        cfg.bins,
+        frame,
+    ))
 }
 
-fn row(scope: &str, object: &str, frames: usize, samples: Vec<u64>, bins: Binner, cfg: &CorrelateConfig) -> Row {
+fn row(
+    scope: &str,
+    object: &str,
+    frames: usize,
+    samples: Vec<u64>,
+    bins: Binner,
+    cfg: &CorrelateConfig,
+) -> Row {
     let pixels = samples.len() as u64;
     let (rho, per_frame) = rank::spearman_samples(samples, frames);
     Row {
@@ -225,7 +258,10 @@ fn row(scope: &str, object: &str, frames: usize, samples: Vec<u64>, bins: Binner
 /// Runs the analysis over the split's scenes whose target is one of `cfg.objects`.
 pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -> Result<Report> {
     if cfg.bins < 2 {
-        return Err(Error::Usage(format!("--bins: expected at least 2 levels, got {}", cfg.bins)));
+        return Err(Error::Usage(format!(
+            "--bins: expected at least 2 levels, got {}",
+            cfg.bins
+        )));
     }
     // frames per object: (scene, im, depth_scale)
     let mut jobs: Vec<(usize, Scene, u32, f64)> = Vec::new();
@@ -235,9 +271,15 @@ pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -
         let cams = bop::read_scene_camera(&scene.camera_path())?;
         for (im, list) in &gt {
             let Some(first) = list.first() else { continue };
-            let Some(oi) = cfg.objects.iter().position(|o| *o == first.obj_id) else { continue };
+            let Some(oi) = cfg.objects.iter().position(|o| *o == first.obj_id) else {
+                continue;
+            };
             let cam = cams.get(im).ok_or_else(|| {
-                Error::invalid(scene.camera_path(), format!("\"{im}\""), "no entry for an image of scene_gt.json")
+                Error::invalid(
+                    scene.camera_path(),
+                    format!("\"{im}\""),
+                    "no entry for an image of scene_gt.json",
+                )
             })?;
             if scale.is_some_and(|s| s != cam.depth_scale) {
                 return Err(Error::invalid(
@@ -251,7 +293,10 @@ pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -
         }
     }
     if jobs.is_empty() {
-        return Err(Error::Usage(format!("split {}: no frames of the selected objects", cfg.split)));
+        return Err(Error::Usage(format!(
+            "split {}: no frames of the selected objects",
+            cfg.split
+        )));
     }
     // frame ids within each object (u16 in the packed samples)
     let mut counters = vec![0usize; cfg.objects.len()];
@@ -300,7 +345,11 @@ pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -
         }
         all_scene_bins.merge(&sb);
         all_object_bins.merge(&obb);
-        let renumber = |v: &[u64]| v.iter().map(move |x| (x & !0xFFFF) | ((x & 0xFFFF) + offset)).collect::<Vec<u64>>();
+        let renumber = |v: &[u64]| {
+            v.iter()
+                .map(move |x| (x & !0xFFFF) | ((x & 0xFFFF) + offset))
+                .collect::<Vec<u64>>()
+        };
         all_scene.extend(renumber(&sc));
         all_object.extend(renumber(&ob));
         offset += n as u64;
@@ -309,7 +358,14 @@ pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -
     }
     let total = offset as usize;
     scene_rows.push(row("scene", "all", total, all_scene, all_scene_bins, cfg));
-    object_rows.push(row("object", "all", total, all_object, all_object_bins, cfg));
+    object_rows.push(row(
+        "object",
+        "all",
+        total,
+        all_object,
+        all_object_bins,
+        cfg,
+    ));
     scene_rows.extend(object_rows);
     Ok(Report {
         schema_version: SCHEMA_VERSION,

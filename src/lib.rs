@@ -14,6 +14,7 @@
 //! `x_cam = R·x_model + t`, depth PNGs × `depth_scale` = mm, intrinsics as `cam_K`.
 #![deny(missing_docs)]
 
+pub mod agp;
 pub mod attention;
 pub mod camera;
 pub mod correlate;

@@ -117,7 +117,9 @@ mod tests {
     fn box_mean_and_guided_filter_basics() {
         let (w, h) = (8, 6);
         let ones = vec![1.0f32; w * h];
-        assert!(box_mean(&ones, w, h, 3).iter().all(|v| (v - 1.0).abs() < 1e-6));
+        assert!(box_mean(&ones, w, h, 3)
+            .iter()
+            .all(|v| (v - 1.0).abs() < 1e-6));
         // a constant input passes through the guided filter unchanged
         let guide: Vec<f32> = (0..w * h).map(|i| (i % 5) as f32 / 5.0).collect();
         let q = guided_filter(&guide, &vec![0.4; w * h], w, h, 2, 1e-3);

@@ -42,7 +42,9 @@ pub fn target(clean: &RgbImage, aerosol: &RgbImage) -> FloatMap {
     let d: Vec<f32> = ya.iter().zip(&yc).map(|(a, c)| a - c).collect();
     let (lo, hi) = d
         .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), v| (l.min(*v), h.max(*v)));
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), v| {
+            (l.min(*v), h.max(*v))
+        });
     let span = hi - lo;
     let v = if span > 0.0 {
         d.iter().map(|x| (x - lo) / span).collect()

@@ -88,7 +88,9 @@ fn airlight(pixels: &[[f32; 3]], score: &[f32], frac: f32) -> [f32; 3] {
     let n = ((pixels.len() as f32 * frac).ceil() as usize).clamp(1, pixels.len().max(1));
     let mut idx: Vec<usize> = (0..pixels.len()).collect();
     // partial selection of the n highest scores (ties broken by index: deterministic)
-    idx.select_nth_unstable_by(n - 1, |&a, &b| score[b].total_cmp(&score[a]).then(a.cmp(&b)));
+    idx.select_nth_unstable_by(n - 1, |&a, &b| {
+        score[b].total_cmp(&score[a]).then(a.cmp(&b))
+    });
     idx[..n]
         .iter()
         .copied()
@@ -162,7 +164,10 @@ pub fn cap(img: &RgbImage, p: &CapParams) -> Dehazed {
     let guide: Vec<f32> = luminance(img).iter().map(|y| y / 255.0).collect();
     let d_ref = guided_filter(&guide, &d_min, w, h, p.guided_radius, p.guided_eps);
     let a = airlight(&px, &d_ref, p.top_fraction);
-    let t: Vec<f32> = d_ref.iter().map(|v| (-p.beta * v.max(0.0)).exp().clamp(0.0, 1.0)).collect();
+    let t: Vec<f32> = d_ref
+        .iter()
+        .map(|v| (-p.beta * v.max(0.0)).exp().clamp(0.0, 1.0))
+        .collect();
     restore(img, &px, &t, a, p.t0)
 }
 
@@ -181,10 +186,17 @@ mod tests {
         for v in 0..h {
             for u in 0..w {
                 // dense haze on the left (t = 0.03, where DCP finds A) to t ≈ 0.9
-                let tt = 0.03 + 0.87 * u as f32 / (w - 1) as f32 * (0.8 + 0.2 * (v as f32 / h as f32));
+                let tt =
+                    0.03 + 0.87 * u as f32 / (w - 1) as f32 * (0.8 + 0.2 * (v as f32 / h as f32));
                 // J: blocky saturated colours, one channel 0 in each 4×4 block
                 let k = (u / 4 + 3 * (v / 4)) % 3;
-                let j = [0, 1, 2].map(|c| if c == k { 0.0 } else { 0.2 + 0.5 * (((u / 4 + v / 4 + c) % 4) as f32 / 3.0) });
+                let j = [0, 1, 2].map(|c| {
+                    if c == k {
+                        0.0
+                    } else {
+                        0.2 + 0.5 * (((u / 4 + v / 4 + c) % 4) as f32 / 3.0)
+                    }
+                });
                 for c in 0..3 {
                     data.push(((j[c] * tt + a[c] * (1.0 - tt)) * 255.0).round() as u8);
                 }
@@ -198,10 +210,16 @@ mod tests {
     fn dcp_recovers_a_known_transmission() {
         let size = ImageSize::new(160, 120);
         let (img, t_true, a_true) = hazy(size);
-        let p = DcpParams { guided_radius: 20, ..DcpParams::default() };
+        let p = DcpParams {
+            guided_radius: 20,
+            ..DcpParams::default()
+        };
         let (t, a) = dcp_transmission(&img, &p);
         for c in 0..3 {
-            assert!((a[c] - a_true[c]).abs() < 0.03, "airlight {a:?} vs {a_true:?}");
+            assert!(
+                (a[c] - a_true[c]).abs() < 0.03,
+                "airlight {a:?} vs {a_true:?}"
+            );
         }
         // DCP keeps ω = 0.95 of the haze: t̂ ≈ t + 0.05·(1 − t); ignore the 15 px border
         let mut err = 0.0;
@@ -224,10 +242,21 @@ mod tests {
     fn cap_attention_is_monotone_in_haze() {
         let size = ImageSize::new(64, 48);
         let (img, t_true, _) = hazy(size);
-        let d = cap(&img, &CapParams { guided_radius: 8, ..CapParams::default() });
+        let d = cap(
+            &img,
+            &CapParams {
+                guided_radius: 8,
+                ..CapParams::default()
+            },
+        );
         // columns further right have higher t (less haze): attention falls left → right
         let col_mean = |u: usize| (0..48).map(|v| d.attention.get(u, v)).sum::<f32>() / 48.0;
-        assert!(col_mean(8) > col_mean(55), "{} {}", col_mean(8), col_mean(55));
+        assert!(
+            col_mean(8) > col_mean(55),
+            "{} {}",
+            col_mean(8),
+            col_mean(55)
+        );
         assert!(t_true[8] < t_true[55]);
     }
 }

@@ -47,7 +47,11 @@ fn frames(ds: &Dataset, cfg: &DehazeConfig) -> Result<Vec<(Scene, u32)>> {
     let mut out = Vec::new();
     for scene in ds.scenes(&cfg.split)? {
         let cams = bop::read_scene_camera(&scene.camera_path())?;
-        let gt = if scene.gt_path().exists() { Some(bop::read_scene_gt(&scene.gt_path())?) } else { None };
+        let gt = if scene.gt_path().exists() {
+            Some(bop::read_scene_gt(&scene.gt_path())?)
+        } else {
+            None
+        };
         for im in cams.keys() {
             let keep = cfg.objects.is_empty()
                 || gt
@@ -69,7 +73,15 @@ fn one(scene: &Scene, im: u32, method: &Method) -> Result<()> {
             let clean_path = scene.rgb_path(Condition::Clean, im);
             let clean = png::read_rgb(&clean_path)?;
             if clean.size() != hazy.size() {
-                return Err(Error::invalid(&clean_path, "size", format!("{} differs from the aerosol RGB ({})", clean.size(), hazy.size())));
+                return Err(Error::invalid(
+                    &clean_path,
+                    "size",
+                    format!(
+                        "{} differs from the aerosol RGB ({})",
+                        clean.size(),
+                        hazy.size()
+                    ),
+                ));
             }
             exr::write_float_map(&scene.attention_path(im), &target(&clean, &hazy))
         }
@@ -88,7 +100,11 @@ fn one(scene: &Scene, im: u32, method: &Method) -> Result<()> {
 
 /// Dehazes every selected frame of the split. Bad frames are reported in the result and
 /// the others go on.
-pub fn dehaze_dataset(ds: &Dataset, cfg: &DehazeConfig, progress: &dyn Progress) -> Result<DehazeReport> {
+pub fn dehaze_dataset(
+    ds: &Dataset,
+    cfg: &DehazeConfig,
+    progress: &dyn Progress,
+) -> Result<DehazeReport> {
     let list = frames(ds, cfg)?;
     progress.start(list.len() as u64, "frames");
     let results: Vec<Result<bool>> = list
@@ -96,7 +112,11 @@ pub fn dehaze_dataset(ds: &Dataset, cfg: &DehazeConfig, progress: &dyn Progress)
         .map(|(scene, im)| {
             let done = scene.attention_path(*im).exists()
                 && (cfg.method == Method::Target || scene.restored_path(*im).exists());
-            let r = if done && !cfg.force { Ok(false) } else { one(scene, *im, &cfg.method).map(|_| true) };
+            let r = if done && !cfg.force {
+                Ok(false)
+            } else {
+                one(scene, *im, &cfg.method).map(|_| true)
+            };
             progress.inc(1);
             r
         })

@@ -73,10 +73,19 @@ fn table(rep: &Report, raw: bool) -> Table {
             None => Cell::from(if raw { "" } else { "–" }),
         }
     };
-    let header: Vec<String> = ["scope", "object", "frames", "pixels", "spearman", "ci95_low", "ci95_high", "spearman_binned"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let header: Vec<String> = [
+        "scope",
+        "object",
+        "frames",
+        "pixels",
+        "spearman",
+        "ci95_low",
+        "ci95_high",
+        "spearman_binned",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
     let mut align = vec![Align::Left, Align::Left];
     align.extend(std::iter::repeat_n(Align::Right, 6));
     let rows = rep
@@ -95,7 +104,11 @@ fn table(rep: &Report, raw: bool) -> Table {
             ]
         })
         .collect();
-    Table { header, align, rows }
+    Table {
+        header,
+        align,
+        rows,
+    }
 }
 
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {

@@ -1,6 +1,7 @@
 //! Command-line interface: the `Cli` definition, one module per subcommand, progress
 //! bars and output helpers. Data goes to stdout; logs, warnings and progress to stderr.
 
+mod agp;
 mod correlate;
 mod dehaze;
 mod eval;
@@ -60,6 +61,8 @@ enum Command {
     Dehaze(dehaze::Args),
     /// Spearman correlation between attention and depth error (the paper's Fig. 2).
     Correlate(correlate::Args),
+    /// Attention-Guided Point clouds (10-D) and their clean twins (9-D), as PLY.
+    Agp(agp::Args),
 }
 
 /// How chatty stderr is; handed to every subcommand.
@@ -117,6 +120,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         Command::Sheet(a) => sheet::run(a, ui),
         Command::Dehaze(a) => dehaze::run(a, ui),
         Command::Correlate(a) => correlate::run(a, ui),
+        Command::Agp(a) => agp::run(a, ui),
     }
 }
 

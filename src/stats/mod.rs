@@ -147,21 +147,43 @@ mod tests {
         let g: serde_json::Value =
             serde_json::from_str(include_str!("../../tests/data/spearman_golden.json")).unwrap();
         for case in g["cases"].as_array().unwrap() {
-            let a: Vec<f64> = case["attention"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-            let e: Vec<f64> = case["error"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            let a: Vec<f64> = case["attention"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            let e: Vec<f64> = case["error"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
             let want = case["spearman"].as_f64().unwrap();
             let got = spearman(&a, &e).unwrap();
-            assert!((got - want).abs() < 1e-12, "sort-based {got} vs scipy {want}");
+            assert!(
+                (got - want).abs() < 1e-12,
+                "sort-based {got} vs scipy {want}"
+            );
             // Spearman is Pearson on average ranks
             let p = pearson(&average_ranks(&a), &average_ranks(&e)).unwrap();
             assert_eq!(p, got);
             let samples: Vec<u64> = a
                 .iter()
                 .zip(&e)
-                .map(|(x, y)| rank::pack(&rank::Sample { attention: *x as f32, error: *y as u16, frame: 0 }))
+                .map(|(x, y)| {
+                    rank::pack(&rank::Sample {
+                        attention: *x as f32,
+                        error: *y as u16,
+                        frame: 0,
+                    })
+                })
                 .collect();
             let fast = rank::spearman_samples(samples, 1).0.unwrap();
-            assert!((fast - want).abs() < 1e-12, "counting/radix {fast} vs scipy {want}");
+            assert!(
+                (fast - want).abs() < 1e-12,
+                "counting/radix {fast} vs scipy {want}"
+            );
         }
     }
 
@@ -172,14 +194,14 @@ mod tests {
         // swapped pair: Σd² = 2 → ρ = 1 − 6·2/(10·99) = 0.98787…
         let mut b = Binner::new(11);
         let e = [1.0, 2.0, 3.0, 5.0, 4.0, 6.0, 7.0, 0.0, 9.0, 10.0, 11.0];
-        for k in 0..11 {
+        for (k, ek) in e.iter().enumerate() {
             if k == 7 {
                 continue;
             }
             // two pixels a hair off the level centre: both round to level k
             let a = k as f64 / 10.0;
-            b.add((a - 0.04).max(0.0), e[k] - 0.5);
-            b.add((a + 0.04).min(1.0), e[k] + 0.5);
+            b.add((a - 0.04).max(0.0), ek - 0.5);
+            b.add((a + 0.04).min(1.0), ek + 0.5);
         }
         let rho = b.spearman().unwrap();
         assert!((rho - (1.0 - 12.0 / 990.0)).abs() < 1e-12, "{rho}");
@@ -188,7 +210,7 @@ mod tests {
         assert_eq!(bins[3].mean_error_mm, 5.0);
         assert_eq!((bins[0].lo, bins[0].hi), (0.0, 0.05));
         assert_eq!(b.level(0.05), 1); // ⌊0.05·10 + ½⌋ = 1
-        // the paper's whole-scene 0.9091 is ρ on 11 untied levels with Σd² = 20
+                                      // the paper's whole-scene 0.9091 is ρ on 11 untied levels with Σd² = 20
         assert!((1.0 - 6.0 * 20.0 / (11.0 * 120.0) - 0.9091f64).abs() < 1e-4);
     }
 

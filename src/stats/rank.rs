@@ -20,7 +20,9 @@ pub struct Sample {
 /// Packs a sample as `attention bits (32) | error (16) | frame (16)`.
 #[inline]
 pub fn pack(s: &Sample) -> u64 {
-    (u64::from(s.attention.max(0.0).to_bits()) << 32) | (u64::from(s.error) << 16) | u64::from(s.frame)
+    (u64::from(s.attention.max(0.0).to_bits()) << 32)
+        | (u64::from(s.error) << 16)
+        | u64::from(s.frame)
 }
 
 /// Per-frame sums of average ranks (a = attention, e = error).
@@ -183,7 +185,11 @@ mod tests {
             let h = crate::synth::noise::hash(3, &[i]);
             let att = ((h % 97) as f32) / 96.0; // many ties
             let err = ((h >> 20) % 40) as u16 + (att * 30.0) as u16;
-            samples.push(pack(&Sample { attention: att, error: err, frame: (i % 7) as u16 }));
+            samples.push(pack(&Sample {
+                attention: att,
+                error: err,
+                frame: (i % 7) as u16,
+            }));
             a.push(f64::from(att));
             e.push(f64::from(err));
         }

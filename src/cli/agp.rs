@@ -1,0 +1,83 @@
+//! `ra6d agp`: Attention-Guided Point clouds (and the clean twins) for a split.
+
+use super::{Status, Ui};
+use ra6d::agp::{agp_dataset, AgpConfig, RgbSource};
+use ra6d::dataset::Dataset;
+use std::path::PathBuf;
+
+/// Write `agp/*.ply` (10-D: x y z red green blue nx ny nz attention, plus u v; metres,
+/// camera frame, binary little-endian) and, where the clean half exists,
+/// `clean/cloud/*.ply` (9-D) on exactly the same pixels.
+///
+/// Needs `aerosol/attention/*.exr` (and, with --rgb restored, `aerosol/restored/*.png`)
+/// from `ra6d dehaze`. Points: a seeded random choice without replacement among valid
+/// pixels (all when fewer than --points). Normals as FFB6D's normalSpeed computes them.
+#[derive(Debug, clap::Args)]
+#[command(long_about)]
+pub struct Args {
+    /// The dataset folder.
+    #[arg(long, default_value = ".")]
+    dataset: PathBuf,
+    /// The split.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Objects whose frames to process (names or ids); default all.
+    #[arg(long, value_name = "LIST")]
+    objects: Option<String>,
+    /// Points per cloud (FFB6D: 12,800).
+    #[arg(long, default_value_t = 12_800)]
+    points: usize,
+    /// Seed of the point choice.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Colour: the restored image, or the raw aerosol RGB (no-dehaze ablation).
+    #[arg(long, value_enum, default_value_t = Rgb::Restored)]
+    rgb: Rgb,
+    /// Redo frames whose outputs exist.
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Rgb {
+    Restored,
+    Raw,
+}
+
+pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
+    let ds = Dataset::open(&args.dataset)?;
+    let objects = match &args.objects {
+        Some(s) => ds.resolve_objects(s)?,
+        None => Vec::new(),
+    };
+    let cfg = AgpConfig {
+        split: args.split.clone(),
+        objects,
+        points: args.points,
+        seed: args.seed,
+        rgb: match args.rgb {
+            Rgb::Restored => RgbSource::Restored,
+            Rgb::Raw => RgbSource::Raw,
+        },
+        force: args.force,
+    };
+    let bar = ui.progress();
+    let t0 = std::time::Instant::now();
+    let rep = agp_dataset(&ds, &cfg, &bar)?;
+    for e in &rep.failed {
+        eprintln!("error: {e}");
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    ui.info(format!(
+        "{}: {} clouds written, {} kept, {} failed, in {secs:.1} s",
+        args.dataset.display(),
+        rep.done,
+        rep.kept,
+        rep.failed.len()
+    ));
+    if rep.failed.is_empty() {
+        Ok(Status::Ok)
+    } else {
+        anyhow::bail!("{} frame(s) failed", rep.failed.len())
+    }
+}
