@@ -9,6 +9,8 @@ mod util;
 mod bad_input;
 #[path = "suite/eval.rs"]
 mod eval;
+#[path = "suite/reliability.rs"]
+mod reliability;
 #[path = "suite/sample_data.rs"]
 mod sample_data;
 #[path = "suite/synth.rs"]

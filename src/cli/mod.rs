@@ -7,6 +7,7 @@ mod dehaze;
 mod eval;
 mod inspect;
 mod progress;
+mod quality;
 mod sheet;
 mod synth;
 mod table;
@@ -63,6 +64,8 @@ enum Command {
     Correlate(correlate::Args),
     /// Attention-Guided Point clouds (10-D) and their clean twins (9-D), as PLY.
     Agp(agp::Args),
+    /// PSNR / SSIM of restored (or raw aerosol) images against the clean ones.
+    Quality(quality::Args),
 }
 
 /// How chatty stderr is; handed to every subcommand.
@@ -121,6 +124,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         Command::Dehaze(a) => dehaze::run(a, ui),
         Command::Correlate(a) => correlate::run(a, ui),
         Command::Agp(a) => agp::run(a, ui),
+        Command::Quality(a) => quality::run(a, ui),
     }
 }
 

@@ -10,6 +10,7 @@
 //! a kiddo KD-tree, exact either way).
 
 pub mod eval;
+pub mod image;
 
 use crate::geometry::nearest::NearestIndex;
 use crate::geometry::Pose;

@@ -1,0 +1,112 @@
+//! `ra6d quality`: PSNR and SSIM of restored (or raw aerosol) images against the clean ones.
+
+use super::{Status, Ui};
+use ra6d::dataset::{bop, Condition, Dataset};
+use ra6d::io::png;
+use ra6d::metrics::image::{psnr, ssim};
+use ra6d::report::{Align, Cell, Table, TableFormat};
+use rayon::prelude::*;
+use std::path::PathBuf;
+
+/// PSNR (dB, RGB) and SSIM (luminance, 11×11 Gaussian σ 1.5) of `aerosol/restored/` — or
+/// of the raw aerosol RGB with --images aerosol (the no-dehaze baseline) — against the
+/// clean RGB, per object and over all frames of a split.
+#[derive(Debug, clap::Args)]
+#[command(long_about)]
+pub struct Args {
+    /// The dataset folder.
+    #[arg(long, default_value = ".")]
+    dataset: PathBuf,
+    /// The split.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Which images to score.
+    #[arg(long, value_enum, default_value_t = Images::Restored)]
+    images: Images,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, clap::ValueEnum)]
+enum Images {
+    Restored,
+    Aerosol,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Format {
+    Table,
+    Json,
+}
+
+pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
+    let ds = Dataset::open(&args.dataset)?;
+    let mut jobs = Vec::new();
+    for scene in ds.scenes(&args.split)? {
+        let gt = bop::read_scene_gt(&scene.gt_path())?;
+        for (im, list) in gt {
+            let obj = list.first().map_or(0, |g| g.obj_id);
+            jobs.push((scene.clone(), im, obj));
+        }
+    }
+    let bar = ui.progress();
+    ra6d::progress::Progress::start(&bar, jobs.len() as u64, "frames");
+    let scores: Vec<anyhow::Result<(u32, f64, f64)>> = jobs
+        .par_iter()
+        .map(|(scene, im, obj)| {
+            let clean = png::read_rgb(&scene.rgb_path(Condition::Clean, *im))?;
+            let path = match args.images {
+                Images::Restored => scene.restored_path(*im),
+                Images::Aerosol => scene.rgb_path(Condition::Aerosol, *im),
+            };
+            if !path.exists() {
+                anyhow::bail!("{}: missing (run `ra6d dehaze` first, or pass --images aerosol)", path.display());
+            }
+            let img = png::read_rgb(&path)?;
+            if img.size() != clean.size() {
+                anyhow::bail!("{}: size {} differs from the clean image ({})", path.display(), img.size(), clean.size());
+            }
+            ra6d::progress::Progress::inc(&bar, 1);
+            Ok((*obj, psnr(&img, &clean), ssim(&img, &clean)))
+        })
+        .collect();
+    ra6d::progress::Progress::finish(&bar);
+    let scores: Vec<(u32, f64, f64)> = scores.into_iter().collect::<anyhow::Result<_>>()?;
+    let mut groups: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    for id in ds.models.keys() {
+        let v: Vec<(f64, f64)> = scores.iter().filter(|s| s.0 == *id).map(|s| (s.1, s.2)).collect();
+        if !v.is_empty() {
+            groups.push((ds.object_name(*id), v));
+        }
+    }
+    groups.push(("all".into(), scores.iter().map(|s| (s.1, s.2)).collect()));
+    let mean = |v: &[(f64, f64)], k: usize| v.iter().map(|p| if k == 0 { p.0 } else { p.1 }).sum::<f64>() / v.len() as f64;
+    let text = match args.format {
+        Format::Json => {
+            let rows: Vec<serde_json::Value> = groups
+                .iter()
+                .map(|(n, v)| serde_json::json!({"object": n, "frames": v.len(), "psnr_db": mean(v, 0), "ssim": mean(v, 1)}))
+                .collect();
+            serde_json::to_string_pretty(&serde_json::json!({"schema_version": 1, "images": format!("{:?}", args.images).to_lowercase(), "rows": rows}))? + "\n"
+        }
+        Format::Table => Table {
+            header: vec!["object".into(), "frames".into(), "psnr_db".into(), "ssim".into()],
+            align: vec![Align::Left, Align::Right, Align::Right, Align::Right],
+            rows: groups
+                .iter()
+                .map(|(n, v)| {
+                    vec![
+                        Cell::from(n.as_str()),
+                        Cell::from(v.len().to_string()),
+                        Cell::from(format!("{:.2}", mean(v, 0))),
+                        Cell::from(format!("{:.4}", mean(v, 1))),
+                    ]
+                })
+                .collect(),
+        }
+        .render(TableFormat::Text),
+    };
+    super::print_stdout(&text)?;
+    Ok(Status::Ok)
+}
