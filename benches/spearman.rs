@@ -12,13 +12,23 @@ fn load() -> (Vec<f32>, Vec<u16>) {
         let dir = std::path::PathBuf::from(dir);
         let a = std::fs::read(dir.join("att.f32")).expect("att.f32");
         let e = std::fs::read(dir.join("err.u16")).expect("err.u16");
-        let att = a.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-        let err = e.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect();
+        let att = a
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let err = e
+            .chunks_exact(2)
+            .map(|c| u16::from_le_bytes([c[0], c[1]]))
+            .collect();
         return (att, err);
     }
     let n = 10_000_000u64;
-    let att = (0..n).map(|i| (ra6d::synth::noise::hash(1, &[i]) % 4096) as f32 / 4095.0).collect();
-    let err = (0..n).map(|i| (ra6d::synth::noise::hash(2, &[i]) % 600) as u16).collect();
+    let att = (0..n)
+        .map(|i| (ra6d::synth::noise::hash(1, &[i]) % 4096) as f32 / 4095.0)
+        .collect();
+    let err = (0..n)
+        .map(|i| (ra6d::synth::noise::hash(2, &[i]) % 600) as u16)
+        .collect();
     (att, err)
 }
 
@@ -28,7 +38,13 @@ fn bench(c: &mut Criterion) {
     let samples: Vec<u64> = att
         .iter()
         .zip(&err)
-        .map(|(a, e)| pack(&Sample { attention: *a, error: *e, frame: 0 }))
+        .map(|(a, e)| {
+            pack(&Sample {
+                attention: *a,
+                error: *e,
+                frame: 0,
+            })
+        })
         .collect();
     let (rho, _) = spearman_samples(samples.clone(), 1);
     eprintln!("{n} samples: spearman = {rho:?}");

@@ -53,8 +53,22 @@ pub struct Cloud {
 /// n ∝ (fx·z_u, fy·z_v, −(z + (u − cx)·z_u + (v − cy)·z_v)), facing the camera; a 3×3
 /// median per channel follows, and a 5 px border is zero.
 pub fn normals(depth: &DepthMap, k: &Intrinsics) -> Vec<[f32; 3]> {
+    let all: Vec<usize> = (0..depth.size().area()).collect();
+    normals_at(depth, k, &all)
+}
+
+/// The raw (unfiltered) normal at pixel (u, v), zero where none can be estimated.
+fn raw_normal(depth: &DepthMap, k: &Intrinsics, u: usize, v: usize) -> [f32; 3] {
     let (w, h) = (depth.size().width, depth.size().height);
-    let z = |u: usize, v: usize| depth.mm(u, v);
+    if u < NORMAL_STEP || v < NORMAL_STEP || u + NORMAL_STEP >= w || v + NORMAL_STEP >= h {
+        return [0.0; 3];
+    }
+    let Some(d) = depth.mm(u, v) else {
+        return [0.0; 3];
+    };
+    if d >= NORMAL_MAX_DEPTH_MM {
+        return [0.0; 3];
+    }
     let s = NORMAL_STEP as isize;
     let offs: [(isize, isize); 8] = [
         (-s, 0),
@@ -66,69 +80,80 @@ pub fn normals(depth: &DepthMap, k: &Intrinsics) -> Vec<[f32; 3]> {
         (-s, s),
         (s, -s),
     ];
-    let mut raw = vec![[0.0f32; 3]; w * h];
-    for v in NORMAL_STEP..h.saturating_sub(NORMAL_STEP) {
-        for u in NORMAL_STEP..w.saturating_sub(NORMAL_STEP) {
-            let Some(d) = z(u, v) else { continue };
-            if d >= NORMAL_MAX_DEPTH_MM {
-                continue;
-            }
-            let (mut suu, mut suv, mut svv, mut sud, mut svd) = (0.0, 0.0, 0.0, 0.0, 0.0);
-            for (du, dv) in offs {
-                let (uu, vv) = ((u as isize + du) as usize, (v as isize + dv) as usize);
-                let Some(dn) = z(uu, vv) else { continue };
-                let dd = dn - d;
-                if dd.abs() >= NORMAL_MAX_JUMP_MM {
-                    continue;
-                }
-                let (fu, fv) = (du as f64, dv as f64);
-                suu += fu * fu;
-                suv += fu * fv;
-                svv += fv * fv;
-                sud += fu * dd;
-                svd += fv * dd;
-            }
-            let det = suu * svv - suv * suv;
-            if det.abs() < 1e-9 {
-                continue;
-            }
-            let zu = (svv * sud - suv * svd) / det;
-            let zv = (suu * svd - suv * sud) / det;
-            let n = [
-                k.fx * zu,
-                k.fy * zv,
-                -(d + (u as f64 - k.cx) * zu + (v as f64 - k.cy) * zv),
-            ];
-            let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-            if norm > 0.0 {
-                raw[v * w + u] = n.map(|c| (c / norm) as f32);
-            }
+    let (mut suu, mut suv, mut svv, mut sud, mut svd) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for (du, dv) in offs {
+        let (uu, vv) = ((u as isize + du) as usize, (v as isize + dv) as usize);
+        let Some(dn) = depth.mm(uu, vv) else { continue };
+        let dd = dn - d;
+        if dd.abs() >= NORMAL_MAX_JUMP_MM {
+            continue;
         }
+        let (fu, fv) = (du as f64, dv as f64);
+        suu += fu * fu;
+        suv += fu * fv;
+        svv += fv * fv;
+        sud += fu * dd;
+        svd += fv * dd;
     }
-    // 3×3 median per channel, border of NORMAL_STEP px left at zero
-    let mut out = vec![[0.0f32; 3]; w * h];
-    for v in NORMAL_STEP..h.saturating_sub(NORMAL_STEP) {
-        for u in NORMAL_STEP..w.saturating_sub(NORMAL_STEP) {
-            if raw[v * w + u] == [0.0; 3] {
-                continue;
-            }
-            let mut n = [0.0f32; 3];
-            for (c, nc) in n.iter_mut().enumerate() {
-                let mut win = [0.0f32; 9];
-                let mut k = 0;
-                for dv in 0..3 {
-                    for du in 0..3 {
-                        win[k] = raw[(v + dv - 1) * w + (u + du - 1)][c];
-                        k += 1;
-                    }
-                }
-                win.sort_by(f32::total_cmp);
-                *nc = win[4];
-            }
-            out[v * w + u] = n;
+    let det = suu * svv - suv * suv;
+    if det.abs() < 1e-9 {
+        return [0.0; 3];
+    }
+    let zu = (svv * sud - suv * svd) / det;
+    let zv = (suu * svd - suv * sud) / det;
+    let n = [
+        k.fx * zu,
+        k.fy * zv,
+        -(d + (u as f64 - k.cx) * zu + (v as f64 - k.cy) * zv),
+    ];
+    let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    if norm > 0.0 {
+        n.map(|c| (c / norm) as f32)
+    } else {
+        [0.0; 3]
+    }
+}
+
+/// [`normals`] at the given flat pixel indices only (the raw normals of their 3×3
+/// neighbourhoods are computed once each), in the order given.
+pub fn normals_at(depth: &DepthMap, k: &Intrinsics, pixels: &[usize]) -> Vec<[f32; 3]> {
+    let (w, h) = (depth.size().width, depth.size().height);
+    let mut cache: Vec<[f32; 3]> = vec![[0.0; 3]; w * h];
+    let mut known: Vec<bool> = vec![false; w * h];
+    let mut raw = |u: usize, v: usize| -> [f32; 3] {
+        let i = v * w + u;
+        if !known[i] {
+            cache[i] = raw_normal(depth, k, u, v);
+            known[i] = true;
         }
-    }
-    out
+        cache[i]
+    };
+    pixels
+        .iter()
+        .map(|&i| {
+            let (u, v) = (i % w, i / w);
+            if u < NORMAL_STEP || v < NORMAL_STEP || u + NORMAL_STEP >= w || v + NORMAL_STEP >= h {
+                return [0.0; 3];
+            }
+            if raw(u, v) == [0.0; 3] {
+                return [0.0; 3];
+            }
+            // 3×3 median per channel
+            let mut win = [[0.0f32; 3]; 9];
+            let mut j = 0;
+            for dv in 0..3 {
+                for du in 0..3 {
+                    win[j] = raw(u + du - 1, v + dv - 1);
+                    j += 1;
+                }
+            }
+            [0, 1, 2].map(|c| {
+                let mut ch = win.map(|n| n[c]);
+                ch.sort_by(f32::total_cmp);
+                ch[4]
+            })
+        })
+        .collect()
 }
 
 /// Inputs of [`build`] for one condition.
@@ -169,11 +194,12 @@ pub fn build(
             .collect()
     };
     let cloud = |view: View<'_>, att: Option<&FloatMap>| -> Cloud {
-        let nrm = normals(view.depth, k);
+        let nrm = normals_at(view.depth, k, &chosen);
         Cloud {
             points: chosen
                 .iter()
-                .map(|&i| {
+                .zip(&nrm)
+                .map(|(&i, &normal)| {
                     let (u, v) = (i % w, i / w);
                     let z = f64::from(view.depth.raw.data()[i]) * view.depth.depth_scale / 1000.0;
                     let p = k.back_project(u as f64, v as f64, z);
@@ -181,7 +207,7 @@ pub fn build(
                     CloudPoint {
                         xyz: [p.x as f32, p.y as f32, p.z as f32],
                         rgb: [c[0], c[1], c[2]],
-                        normal: nrm[i],
+                        normal,
                         attention: att.map(|a| a.data()[i]),
                         u: u as u16,
                         v: v as u16,
@@ -462,17 +488,6 @@ pub struct AgpConfig {
     pub force: bool,
 }
 
-/// What a run did.
-#[derive(Debug, Default)]
-pub struct AgpReport {
-    /// Frames written now.
-    pub done: usize,
-    /// Frames kept.
-    pub kept: usize,
-    /// Frames that failed (the run goes on).
-    pub failed: Vec<crate::Error>,
-}
-
 fn check_size(
     path: &std::path::Path,
     got: crate::image::ImageSize,
@@ -592,52 +607,20 @@ pub fn agp_dataset(
     ds: &crate::dataset::Dataset,
     cfg: &AgpConfig,
     progress: &dyn crate::progress::Progress,
-) -> crate::Result<AgpReport> {
-    use rayon::prelude::*;
+) -> crate::Result<crate::progress::BatchReport> {
     if cfg.points == 0 {
         return Err(crate::Error::Usage("--points: expected at least 1".into()));
     }
-    let mut jobs = Vec::new();
-    for scene in ds.scenes(&cfg.split)? {
-        let cams = crate::dataset::bop::read_scene_camera(&scene.camera_path())?;
-        let gt = if scene.gt_path().exists() {
-            Some(crate::dataset::bop::read_scene_gt(&scene.gt_path())?)
-        } else {
-            None
-        };
-        for (im, cam) in cams {
-            let keep = cfg.objects.is_empty()
-                || gt
-                    .as_ref()
-                    .and_then(|g| g.get(&im))
-                    .is_some_and(|l| l.iter().any(|e| cfg.objects.contains(&e.obj_id)));
-            if keep {
-                jobs.push((scene.clone(), im, cam));
+    let frames = ds.frames(&cfg.split, &cfg.objects)?;
+    Ok(crate::progress::run_batch(
+        &frames,
+        "frames",
+        progress,
+        |f| {
+            if f.scene.agp_path(f.im_id).exists() && !cfg.force {
+                return Ok(false);
             }
-        }
-    }
-    progress.start(jobs.len() as u64, "frames");
-    let results: Vec<crate::Result<bool>> = jobs
-        .par_iter()
-        .map(|(scene, im, cam)| {
-            let exists = scene.agp_path(*im).exists();
-            let r = if exists && !cfg.force {
-                Ok(false)
-            } else {
-                agp_frame(scene, *im, cam, cfg).map(|_| true)
-            };
-            progress.inc(1);
-            r
-        })
-        .collect();
-    progress.finish();
-    let mut rep = AgpReport::default();
-    for r in results {
-        match r {
-            Ok(true) => rep.done += 1,
-            Ok(false) => rep.kept += 1,
-            Err(e) => rep.failed.push(e),
-        }
-    }
-    Ok(rep)
+            agp_frame(&f.scene, f.im_id, &f.camera, cfg).map(|_| true)
+        },
+    ))
 }

@@ -2,11 +2,10 @@
 //! of every frame, in parallel, resumable (existing outputs are kept unless forced).
 
 use super::{cap, dcp, target, CapParams, DcpParams};
-use crate::dataset::{bop, Condition, Dataset, Scene};
+use crate::dataset::{Condition, Dataset, Scene};
 use crate::error::{Error, Result};
 use crate::io::{exr, png};
-use crate::progress::Progress;
-use rayon::prelude::*;
+use crate::progress::{run_batch, BatchReport, Progress};
 
 /// The attention source.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,40 +29,6 @@ pub struct DehazeConfig {
     pub method: Method,
     /// Redo frames whose outputs exist.
     pub force: bool,
-}
-
-/// What a run did.
-#[derive(Debug, Default)]
-pub struct DehazeReport {
-    /// Frames processed now.
-    pub done: usize,
-    /// Frames kept from an earlier run.
-    pub kept: usize,
-    /// Frames that failed, with their errors (the run goes on).
-    pub failed: Vec<Error>,
-}
-
-fn frames(ds: &Dataset, cfg: &DehazeConfig) -> Result<Vec<(Scene, u32)>> {
-    let mut out = Vec::new();
-    for scene in ds.scenes(&cfg.split)? {
-        let cams = bop::read_scene_camera(&scene.camera_path())?;
-        let gt = if scene.gt_path().exists() {
-            Some(bop::read_scene_gt(&scene.gt_path())?)
-        } else {
-            None
-        };
-        for im in cams.keys() {
-            let keep = cfg.objects.is_empty()
-                || gt
-                    .as_ref()
-                    .and_then(|g| g.get(im))
-                    .is_some_and(|l| l.iter().any(|e| cfg.objects.contains(&e.obj_id)));
-            if keep {
-                out.push((scene.clone(), *im));
-            }
-        }
-    }
-    Ok(out)
 }
 
 fn one(scene: &Scene, im: u32, method: &Method) -> Result<()> {
@@ -104,31 +69,15 @@ pub fn dehaze_dataset(
     ds: &Dataset,
     cfg: &DehazeConfig,
     progress: &dyn Progress,
-) -> Result<DehazeReport> {
-    let list = frames(ds, cfg)?;
-    progress.start(list.len() as u64, "frames");
-    let results: Vec<Result<bool>> = list
-        .par_iter()
-        .map(|(scene, im)| {
-            let done = scene.attention_path(*im).exists()
-                && (cfg.method == Method::Target || scene.restored_path(*im).exists());
-            let r = if done && !cfg.force {
-                Ok(false)
-            } else {
-                one(scene, *im, &cfg.method).map(|_| true)
-            };
-            progress.inc(1);
-            r
-        })
-        .collect();
-    progress.finish();
-    let mut rep = DehazeReport::default();
-    for r in results {
-        match r {
-            Ok(true) => rep.done += 1,
-            Ok(false) => rep.kept += 1,
-            Err(e) => rep.failed.push(e),
+) -> Result<BatchReport> {
+    let frames = ds.frames(&cfg.split, &cfg.objects)?;
+    Ok(run_batch(&frames, "frames", progress, |f| {
+        let (scene, im) = (&f.scene, f.im_id);
+        let done = scene.attention_path(im).exists()
+            && (cfg.method == Method::Target || scene.restored_path(im).exists());
+        if done && !cfg.force {
+            return Ok(false);
         }
-    }
-    Ok(rep)
+        one(scene, im, &cfg.method).map(|_| true)
+    }))
 }

@@ -2,8 +2,6 @@
 
 use super::{Status, Ui};
 use ra6d::agp::{agp_dataset, AgpConfig, RgbSource};
-use ra6d::dataset::Dataset;
-use std::path::PathBuf;
 
 /// Write `agp/*.ply` (10-D: x y z red green blue nx ny nz attention, plus u v; metres,
 /// camera frame, binary little-endian) and, where the clean half exists,
@@ -15,15 +13,8 @@ use std::path::PathBuf;
 #[derive(Debug, clap::Args)]
 #[command(long_about)]
 pub struct Args {
-    /// The dataset folder.
-    #[arg(long, default_value = ".")]
-    dataset: PathBuf,
-    /// The split.
-    #[arg(long, default_value = "test")]
-    split: String,
-    /// Objects whose frames to process (names or ids); default all.
-    #[arg(long, value_name = "LIST")]
-    objects: Option<String>,
+    #[command(flatten)]
+    select: super::select::Selection,
     /// Points per cloud (FFB6D: 12,800).
     #[arg(long, default_value_t = 12_800)]
     points: usize,
@@ -45,13 +36,9 @@ enum Rgb {
 }
 
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
-    let ds = Dataset::open(&args.dataset)?;
-    let objects = match &args.objects {
-        Some(s) => ds.resolve_objects(s)?,
-        None => Vec::new(),
-    };
+    let (ds, objects) = args.select.open()?;
     let cfg = AgpConfig {
-        split: args.split.clone(),
+        split: args.select.split.clone(),
         objects,
         points: args.points,
         seed: args.seed,
@@ -70,7 +57,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let secs = t0.elapsed().as_secs_f64();
     ui.info(format!(
         "{}: {} clouds written, {} kept, {} failed, in {secs:.1} s",
-        args.dataset.display(),
+        args.select.dataset.display(),
         rep.done,
         rep.kept,
         rep.failed.len()

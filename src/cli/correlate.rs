@@ -2,9 +2,7 @@
 
 use super::{Status, Ui};
 use ra6d::correlate::{correlate, AttentionSource, CorrelateConfig, Missing, Report};
-use ra6d::dataset::Dataset;
 use ra6d::report::{Align, Cell, Table, TableFormat};
-use std::path::PathBuf;
 
 /// Spearman correlation between attention and depth error e = |D_aerosol − D_clean| (the
 /// paper's Fig. 2), per object and pooled, over whole scenes and inside the target masks.
@@ -17,15 +15,8 @@ use std::path::PathBuf;
 #[derive(Debug, clap::Args)]
 #[command(long_about)]
 pub struct Args {
-    /// The dataset folder.
-    #[arg(long, default_value = ".")]
-    dataset: PathBuf,
-    /// The split.
-    #[arg(long, default_value = "test")]
-    split: String,
-    /// Objects (names or ids); default all.
-    #[arg(long, value_name = "LIST")]
-    objects: Option<String>,
+    #[command(flatten)]
+    select: super::select::Selection,
     /// Attention: the maps `ra6d dehaze` wrote, or the pair-derived target.
     #[arg(long, value_enum, default_value_t = Source::Files)]
     attention: Source,
@@ -112,13 +103,14 @@ fn table(rep: &Report, raw: bool) -> Table {
 }
 
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
-    let ds = Dataset::open(&args.dataset)?;
-    let objects = match &args.objects {
-        Some(s) => ds.resolve_objects(s)?,
-        None => ds.models.keys().copied().collect(),
+    let (ds, objects) = args.select.open()?;
+    let objects = if objects.is_empty() {
+        ds.models.keys().copied().collect()
+    } else {
+        objects
     };
     let cfg = CorrelateConfig {
-        split: args.split.clone(),
+        split: args.select.split.clone(),
         objects,
         source: match args.attention {
             Source::Files => AttentionSource::Files,

@@ -3,8 +3,6 @@
 use super::{Status, Ui};
 use ra6d::attention::run::{dehaze_dataset, DehazeConfig, Method};
 use ra6d::attention::{CapParams, DcpParams};
-use ra6d::dataset::Dataset;
-use std::path::PathBuf;
 
 /// Write `aerosol/restored/*.png` and `aerosol/attention/*.exr` (one float32 channel `Y`,
 /// [0, 1], high = unreliable) for every frame of a split.
@@ -17,15 +15,8 @@ use std::path::PathBuf;
 #[derive(Debug, clap::Args)]
 #[command(long_about)]
 pub struct Args {
-    /// The dataset folder.
-    #[arg(long, default_value = ".")]
-    dataset: PathBuf,
-    /// The split.
-    #[arg(long, default_value = "test")]
-    split: String,
-    /// Objects whose frames to process (names or ids); default all.
-    #[arg(long, value_name = "LIST")]
-    objects: Option<String>,
+    #[command(flatten)]
+    select: super::select::Selection,
     /// Attention source.
     #[arg(long, value_enum)]
     method: MethodArg,
@@ -42,18 +33,14 @@ enum MethodArg {
 }
 
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
-    let ds = Dataset::open(&args.dataset)?;
-    let objects = match &args.objects {
-        Some(s) => ds.resolve_objects(s)?,
-        None => Vec::new(),
-    };
+    let (ds, objects) = args.select.open()?;
     let method = match args.method {
         MethodArg::Dcp => Method::Dcp(DcpParams::default()),
         MethodArg::Cap => Method::Cap(CapParams::default()),
         MethodArg::Target => Method::Target,
     };
     let cfg = DehazeConfig {
-        split: args.split.clone(),
+        split: args.select.split.clone(),
         objects,
         method,
         force: args.force,
@@ -66,7 +53,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     }
     ui.info(format!(
         "{}: {} frames dehazed, {} kept, {} failed, in {:.1} s",
-        args.dataset.display(),
+        args.select.dataset.display(),
         rep.done,
         rep.kept,
         rep.failed.len(),

@@ -8,6 +8,7 @@ mod eval;
 mod inspect;
 mod progress;
 mod quality;
+mod select;
 mod sheet;
 mod synth;
 mod table;

@@ -61,11 +61,19 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
                 Images::Aerosol => scene.rgb_path(Condition::Aerosol, *im),
             };
             if !path.exists() {
-                anyhow::bail!("{}: missing (run `ra6d dehaze` first, or pass --images aerosol)", path.display());
+                anyhow::bail!(
+                    "{}: missing (run `ra6d dehaze` first, or pass --images aerosol)",
+                    path.display()
+                );
             }
             let img = png::read_rgb(&path)?;
             if img.size() != clean.size() {
-                anyhow::bail!("{}: size {} differs from the clean image ({})", path.display(), img.size(), clean.size());
+                anyhow::bail!(
+                    "{}: size {} differs from the clean image ({})",
+                    path.display(),
+                    img.size(),
+                    clean.size()
+                );
             }
             ra6d::progress::Progress::inc(&bar, 1);
             Ok((*obj, psnr(&img, &clean), ssim(&img, &clean)))
@@ -75,23 +83,39 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let scores: Vec<(u32, f64, f64)> = scores.into_iter().collect::<anyhow::Result<_>>()?;
     let mut groups: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
     for id in ds.models.keys() {
-        let v: Vec<(f64, f64)> = scores.iter().filter(|s| s.0 == *id).map(|s| (s.1, s.2)).collect();
+        let v: Vec<(f64, f64)> = scores
+            .iter()
+            .filter(|s| s.0 == *id)
+            .map(|s| (s.1, s.2))
+            .collect();
         if !v.is_empty() {
             groups.push((ds.object_name(*id), v));
         }
     }
     groups.push(("all".into(), scores.iter().map(|s| (s.1, s.2)).collect()));
-    let mean = |v: &[(f64, f64)], k: usize| v.iter().map(|p| if k == 0 { p.0 } else { p.1 }).sum::<f64>() / v.len() as f64;
+    let mean = |v: &[(f64, f64)], k: usize| {
+        v.iter()
+            .map(|p| if k == 0 { p.0 } else { p.1 })
+            .sum::<f64>()
+            / v.len() as f64
+    };
     let text = match args.format {
         Format::Json => {
             let rows: Vec<serde_json::Value> = groups
                 .iter()
                 .map(|(n, v)| serde_json::json!({"object": n, "frames": v.len(), "psnr_db": mean(v, 0), "ssim": mean(v, 1)}))
                 .collect();
-            serde_json::to_string_pretty(&serde_json::json!({"schema_version": 1, "images": format!("{:?}", args.images).to_lowercase(), "rows": rows}))? + "\n"
+            serde_json::to_string_pretty(
+                &serde_json::json!({"schema_version": 1, "images": format!("{:?}", args.images).to_lowercase(), "rows": rows}),
+            )? + "\n"
         }
         Format::Table => Table {
-            header: vec!["object".into(), "frames".into(), "psnr_db".into(), "ssim".into()],
+            header: vec![
+                "object".into(),
+                "frames".into(),
+                "psnr_db".into(),
+                "ssim".into(),
+            ],
             align: vec![Align::Left, Align::Right, Align::Right, Align::Right],
             rows: groups
                 .iter()

@@ -183,6 +183,19 @@ impl Scene {
     }
 }
 
+/// One frame of a split, with its camera entry and the objects of its GT.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameRef {
+    /// The scene.
+    pub scene: Scene,
+    /// The image id.
+    pub im_id: u32,
+    /// Its `scene_camera.json` entry.
+    pub camera: bop::CameraEntry,
+    /// Object ids of its `scene_gt.json` instances (empty without GT).
+    pub objects: Vec<u32>,
+}
+
 /// A dataset root: `models/` plus split folders of scenes.
 #[derive(Debug, Clone)]
 pub struct Dataset {
@@ -295,6 +308,34 @@ impl Dataset {
                     if name != "models" {
                         out.push(name.to_string());
                     }
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// The frames of `split` (every image of `scene_camera.json`) showing one of
+    /// `objects` (all frames when `objects` is empty), in scene and image order.
+    pub fn frames(&self, split: &str, objects: &[u32]) -> Result<Vec<FrameRef>> {
+        let mut out = Vec::new();
+        for scene in self.scenes(split)? {
+            let cams = bop::read_scene_camera(&scene.camera_path())?;
+            let gt = if scene.gt_path().exists() {
+                bop::read_scene_gt(&scene.gt_path())?
+            } else {
+                BTreeMap::new()
+            };
+            for (im_id, camera) in cams {
+                let ids: Vec<u32> = gt
+                    .get(&im_id)
+                    .map_or(Vec::new(), |l| l.iter().map(|e| e.obj_id).collect());
+                if objects.is_empty() || ids.iter().any(|o| objects.contains(o)) {
+                    out.push(FrameRef {
+                        scene: scene.clone(),
+                        im_id,
+                        camera,
+                        objects: ids,
+                    });
                 }
             }
         }

@@ -21,7 +21,9 @@ pub fn psnr(a: &RgbImage, b: &RgbImage) -> f64 {
 
 fn gaussian_blur(src: &[f64], w: usize, h: usize) -> Vec<f64> {
     const R: isize = 5;
-    let k: Vec<f64> = (-R..=R).map(|i| (-(i * i) as f64 / (2.0 * 1.5 * 1.5)).exp()).collect();
+    let k: Vec<f64> = (-R..=R)
+        .map(|i| (-(i * i) as f64 / (2.0 * 1.5 * 1.5)).exp())
+        .collect();
     let s: f64 = k.iter().sum();
     let k: Vec<f64> = k.iter().map(|v| v / s).collect();
     let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
@@ -31,7 +33,11 @@ fn gaussian_blur(src: &[f64], w: usize, h: usize) -> Vec<f64> {
                 let (mut acc, mut wsum) = (0.0, 0.0);
                 for (j, kv) in k.iter().enumerate() {
                     let o = j as isize - R;
-                    let (uu, vv) = if horizontal { (u as isize + o, v as isize) } else { (u as isize, v as isize + o) };
+                    let (uu, vv) = if horizontal {
+                        (u as isize + o, v as isize)
+                    } else {
+                        (u as isize, v as isize + o)
+                    };
                     if uu < 0 || vv < 0 || uu >= w as isize || vv >= h as isize {
                         continue;
                     }
@@ -62,10 +68,18 @@ pub fn ssim(a: &RgbImage, b: &RgbImage) -> f64 {
     let xx: Vec<f64> = x.iter().map(|v| v * v).collect();
     let zz: Vec<f64> = z.iter().map(|v| v * v).collect();
     let xz: Vec<f64> = x.iter().zip(&z).map(|(p, q)| p * q).collect();
-    let (sxx, szz, sxz) = (gaussian_blur(&xx, w, h), gaussian_blur(&zz, w, h), gaussian_blur(&xz, w, h));
+    let (sxx, szz, sxz) = (
+        gaussian_blur(&xx, w, h),
+        gaussian_blur(&zz, w, h),
+        gaussian_blur(&xz, w, h),
+    );
     let mut total = 0.0;
     for i in 0..w * h {
-        let (vx, vz, cxz) = (sxx[i] - mx[i] * mx[i], szz[i] - mz[i] * mz[i], sxz[i] - mx[i] * mz[i]);
+        let (vx, vz, cxz) = (
+            sxx[i] - mx[i] * mx[i],
+            szz[i] - mz[i] * mz[i],
+            sxz[i] - mx[i] * mz[i],
+        );
         total += ((2.0 * mx[i] * mz[i] + c1) * (2.0 * cxz + c2))
             / ((mx[i] * mx[i] + mz[i] * mz[i] + c1) * (vx + vz + c2));
     }
@@ -80,14 +94,38 @@ mod tests {
     #[test]
     fn psnr_and_ssim_by_hand() {
         let s = ImageSize::new(32, 24);
-        let a = RgbImage::from_vec(s, (0..32 * 24 * 3).map(|i| (i * 7 % 251) as u8).collect()).unwrap();
+        let a =
+            RgbImage::from_vec(s, (0..32 * 24 * 3).map(|i| (i * 7 % 251) as u8).collect()).unwrap();
         assert_eq!(psnr(&a, &a), f64::INFINITY);
         assert!((ssim(&a, &a) - 1.0).abs() < 1e-12);
         // every value off by 5: MSE 25 → PSNR = 10·log10(255²/25) = 10·log10(2601) dB
-        let b = RgbImage::from_vec(s, a.data().iter().map(|v| v.saturating_add(5).min(250).max(5)).collect()).unwrap();
-        let c = RgbImage::from_vec(s, (0..32 * 24 * 3).map(|i| if i % 2 == 0 { 100 } else { 110 }).collect()).unwrap();
-        let d = RgbImage::from_vec(s, (0..32 * 24 * 3).map(|i| if i % 2 == 0 { 105 } else { 115 }).collect()).unwrap();
-        assert!((psnr(&c, &d) - 34.151_403_52).abs() < 1e-6, "{}", psnr(&c, &d));
+        let b = RgbImage::from_vec(
+            s,
+            a.data()
+                .iter()
+                .map(|v| v.saturating_add(5).clamp(5, 250))
+                .collect(),
+        )
+        .unwrap();
+        let c = RgbImage::from_vec(
+            s,
+            (0..32 * 24 * 3)
+                .map(|i| if i % 2 == 0 { 100 } else { 110 })
+                .collect(),
+        )
+        .unwrap();
+        let d = RgbImage::from_vec(
+            s,
+            (0..32 * 24 * 3)
+                .map(|i| if i % 2 == 0 { 105 } else { 115 })
+                .collect(),
+        )
+        .unwrap();
+        assert!(
+            (psnr(&c, &d) - 34.151_403_52).abs() < 1e-6,
+            "{}",
+            psnr(&c, &d)
+        );
         assert!(ssim(&a, &b) < 1.0);
         // a constant image against a textured one is far from similar
         assert!(ssim(&RgbImage::filled(s, 128), &a) < 0.2);

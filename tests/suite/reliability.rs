@@ -2,11 +2,23 @@
 
 use crate::util::{ra6d, s};
 
-
 fn small_dataset() -> tempfile::TempDir {
     let t = tempfile::tempdir().unwrap();
-    ra6d(&["-q", "synth", "--out", s(t.path()), "--objects", "cat,globevalve", "--frames", "2", "--size", "160x120", "--splits", "test"])
-        .expect_code(0);
+    ra6d(&[
+        "-q",
+        "synth",
+        "--out",
+        s(t.path()),
+        "--objects",
+        "cat,globevalve",
+        "--frames",
+        "2",
+        "--size",
+        "160x120",
+        "--splits",
+        "test",
+    ])
+    .expect_code(0);
     t
 }
 
@@ -17,10 +29,24 @@ fn dehaze_correlate_agp_pipeline() {
     // correlate before dehaze: a clear message
     let r = ra6d(&["correlate", "--dataset", s(d)]);
     r.expect_code(2);
-    assert!(r.stderr.contains("attention") && r.stderr.contains("ra6d dehaze"), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("attention") && r.stderr.contains("ra6d dehaze"),
+        "{}",
+        r.stderr
+    );
     assert!(r.stdout.is_empty());
     // target attention needs no files
-    let r = ra6d(&["correlate", "--dataset", s(d), "--attention", "target", "--format", "json", "--bootstrap", "50"]);
+    let r = ra6d(&[
+        "correlate",
+        "--dataset",
+        s(d),
+        "--attention",
+        "target",
+        "--format",
+        "json",
+        "--bootstrap",
+        "50",
+    ]);
     r.expect_code(0);
     let j: serde_json::Value = serde_json::from_str(&r.stdout).unwrap();
     assert_eq!(j["schema_version"], 1);
@@ -36,30 +62,85 @@ fn dehaze_correlate_agp_pipeline() {
     ra6d(&["-q", "dehaze", "--dataset", s(d), "--method", "dcp"]).expect_code(0);
     assert!(d.join("test/000006/aerosol/attention/000001.exr").exists());
     assert!(d.join("test/000017/aerosol/restored/000000.png").exists());
-    let r = ra6d(&["correlate", "--dataset", s(d), "--format", "csv", "--bootstrap", "20", "--bins", "5"]);
+    let r = ra6d(&[
+        "correlate",
+        "--dataset",
+        s(d),
+        "--format",
+        "csv",
+        "--bootstrap",
+        "20",
+        "--bins",
+        "5",
+    ]);
     r.expect_code(0);
-    assert!(r.stdout.starts_with("scope,object,frames,pixels,spearman,ci95_low,ci95_high,spearman_binned\n"), "{}", r.stdout);
+    assert!(
+        r.stdout.starts_with(
+            "scope,object,frames,pixels,spearman,ci95_low,ci95_high,spearman_binned\n"
+        ),
+        "{}",
+        r.stdout
+    );
     ra6d(&["-q", "agp", "--dataset", s(d), "--points", "500"]).expect_code(0);
     let agp = d.join("test/000006/agp/000000.ply");
     let clean = d.join("test/000006/clean/cloud/000000.ply");
     let a = ra6d::agp::from_ply(&ra6d::io::ply::read_ply(&agp).unwrap(), &agp).unwrap();
     let c = ra6d::agp::from_ply(&ra6d::io::ply::read_ply(&clean).unwrap(), &clean).unwrap();
     assert_eq!(a.points.len(), 500);
-    assert!(a.points.iter().all(|p| p.attention.is_some()) && c.points.iter().all(|p| p.attention.is_none()));
+    assert!(
+        a.points.iter().all(|p| p.attention.is_some())
+            && c.points.iter().all(|p| p.attention.is_none())
+    );
     // the same pixels in both clouds, and each AGP point carries the EXR's attention
-    let att = ra6d::io::exr::read_float_map(&d.join("test/000006/aerosol/attention/000000.exr")).unwrap();
+    let att =
+        ra6d::io::exr::read_float_map(&d.join("test/000006/aerosol/attention/000000.exr")).unwrap();
     for (p, q) in a.points.iter().zip(&c.points) {
         assert_eq!((p.u, p.v), (q.u, q.v));
         assert_eq!(p.attention, Some(att.get(p.u as usize, p.v as usize)));
     }
     // resumable: a second run keeps everything
     let r = ra6d(&["agp", "--dataset", s(d), "--points", "500"]);
-    assert!(r.stderr.contains("0 clouds written, 4 kept"), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("0 clouds written, 4 kept"),
+        "{}",
+        r.stderr
+    );
     // --rgb raw for the no-dehaze ablation
-    ra6d(&["-q", "agp", "--dataset", s(d), "--points", "100", "--rgb", "raw", "--force"]).expect_code(0);
+    ra6d(&[
+        "-q",
+        "agp",
+        "--dataset",
+        s(d),
+        "--points",
+        "100",
+        "--rgb",
+        "raw",
+        "--force",
+    ])
+    .expect_code(0);
     // cap and target write too
-    ra6d(&["-q", "dehaze", "--dataset", s(d), "--method", "cap", "--force", "--objects", "cat"]).expect_code(0);
-    ra6d(&["-q", "dehaze", "--dataset", s(d), "--method", "target", "--force"]).expect_code(0);
+    ra6d(&[
+        "-q",
+        "dehaze",
+        "--dataset",
+        s(d),
+        "--method",
+        "cap",
+        "--force",
+        "--objects",
+        "cat",
+    ])
+    .expect_code(0);
+    ra6d(&[
+        "-q",
+        "dehaze",
+        "--dataset",
+        s(d),
+        "--method",
+        "target",
+        "--force",
+    ])
+    .expect_code(0);
 }
 
 fn expect_error(args: &[&str], needles: &[&str]) {
@@ -77,23 +158,69 @@ fn bad_inputs() {
     let t = small_dataset();
     let d = t.path();
     ra6d(&["-q", "dehaze", "--dataset", s(d), "--method", "dcp"]).expect_code(0);
-    expect_error(&["correlate", "--dataset", s(d), "--bins", "0"], &["--bins"]);
+    expect_error(
+        &["correlate", "--dataset", s(d), "--bins", "0"],
+        &["--bins"],
+    );
     expect_error(&["agp", "--dataset", s(d), "--points", "0"], &["--points"]);
     assert!(!d.join("test/000006/agp").exists());
     // an attention map of the wrong size
     let bad = d.join("test/000006/aerosol/attention/000001.exr");
-    ra6d::io::exr::write_float_map(&bad, &ra6d::image::FloatMap::new(ra6d::image::ImageSize::new(80, 60))).unwrap();
-    expect_error(&["correlate", "--dataset", s(d)], &["000001.exr", "size", "80x60"]);
+    ra6d::io::exr::write_float_map(
+        &bad,
+        &ra6d::image::FloatMap::new(ra6d::image::ImageSize::new(80, 60)),
+    )
+    .unwrap();
+    expect_error(
+        &["correlate", "--dataset", s(d)],
+        &["000001.exr", "size", "80x60"],
+    );
     let r = ra6d(&["agp", "--dataset", s(d), "--points", "50"]);
     r.expect_code(2);
-    assert!(r.stderr.contains("000001.exr") && r.stderr.contains("80x60"), "{}", r.stderr);
-    assert!(!d.join("test/000006/agp/000001.ply").exists(), "no output for the bad frame");
-    assert!(d.join("test/000006/agp/000000.ply").exists(), "the good frames go on");
+    assert!(
+        r.stderr.contains("000001.exr") && r.stderr.contains("80x60"),
+        "{}",
+        r.stderr
+    );
+    assert!(
+        !d.join("test/000006/agp/000001.ply").exists(),
+        "no output for the bad frame"
+    );
+    assert!(
+        d.join("test/000006/agp/000000.ply").exists(),
+        "the good frames go on"
+    );
     // a non-16-bit depth
     let depth = d.join("test/000017/aerosol/depth/000000.png");
-    ra6d::io::png::write_gray(&depth, &ra6d::image::GrayImage::new(ra6d::image::ImageSize::new(160, 120))).unwrap();
-    expect_error(&["correlate", "--dataset", s(d), "--objects", "globevalve", "--attention", "target"], &["000000.png", "16-bit"]);
+    ra6d::io::png::write_gray(
+        &depth,
+        &ra6d::image::GrayImage::new(ra6d::image::ImageSize::new(160, 120)),
+    )
+    .unwrap();
+    expect_error(
+        &[
+            "correlate",
+            "--dataset",
+            s(d),
+            "--objects",
+            "globevalve",
+            "--attention",
+            "target",
+        ],
+        &["000000.png", "16-bit"],
+    );
     // a missing clean half
     std::fs::remove_dir_all(d.join("test/000017/clean")).unwrap();
-    expect_error(&["correlate", "--dataset", s(d), "--objects", "globevalve", "--attention", "target"], &["clean"]);
+    expect_error(
+        &[
+            "correlate",
+            "--dataset",
+            s(d),
+            "--objects",
+            "globevalve",
+            "--attention",
+            "target",
+        ],
+        &["clean"],
+    );
 }
