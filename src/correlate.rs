@@ -78,6 +78,45 @@ pub struct Row {
     pub bins: Vec<Bin>,
 }
 
+/// A 2-D histogram of (attention, depth error) over all scene-scope pixels, for plots:
+/// attention in equal bins over [0, 1], error on a log scale, log10(1 + e/mm) over
+/// [0, [`Density::MAX_LOG_ERROR`]].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Density {
+    /// Attention bins.
+    pub attention_bins: usize,
+    /// Error bins.
+    pub error_bins: usize,
+    /// Counts, row-major by error bin then attention bin.
+    pub counts: Vec<u64>,
+}
+
+impl Density {
+    /// log10(1 + e/mm) at the top of the error axis (10 m).
+    pub const MAX_LOG_ERROR: f64 = 4.0;
+
+    fn new() -> Self {
+        Density {
+            attention_bins: 50,
+            error_bins: 50,
+            counts: vec![0; 2500],
+        }
+    }
+
+    fn add(&mut self, attention: f64, error_mm: f64) {
+        let a = ((attention * self.attention_bins as f64) as usize).min(self.attention_bins - 1);
+        let l = (1.0 + error_mm.max(0.0)).log10() / Self::MAX_LOG_ERROR;
+        let e = ((l * self.error_bins as f64) as usize).min(self.error_bins - 1);
+        self.counts[e * self.attention_bins + a] += 1;
+    }
+
+    fn merge(&mut self, o: &Density) {
+        for (a, b) in self.counts.iter_mut().zip(&o.counts) {
+            *a += b;
+        }
+    }
+}
+
 /// The report.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
@@ -85,6 +124,9 @@ pub struct Report {
     pub schema_version: u32,
     /// Rows: per object then `all`, scene scope first.
     pub rows: Vec<Row>,
+    /// The scene-scope density of all frames (not serialised).
+    #[serde(skip)]
+    pub density: Option<Density>,
 }
 
 /// The samples of one frame: scene scope and object scope.
@@ -98,6 +140,8 @@ pub struct FrameSamples {
     pub scene_bins: Binner,
     /// Binned sums, object scope.
     pub object_bins: Binner,
+    /// Scene-scope density.
+    pub density: Density,
 }
 
 /// Samples of one frame from arrays (sizes must agree: checked by the caller).
@@ -115,6 +159,7 @@ pub fn frame_samples(
         object: Vec::new(),
         scene_bins: Binner::new(bins),
         object_bins: Binner::new(bins),
+        density: Density::new(),
     };
     let (c, a, att) = (clean.raw.data(), aerosol.raw.data(), attention.data());
     for i in 0..c.len() {
@@ -138,6 +183,7 @@ pub fn frame_samples(
         let err_mm = f64::from(err) * clean.depth_scale;
         out.scene.push(s);
         out.scene_bins.add(f64::from(at), err_mm);
+        out.density.add(f64::from(at), err_mm);
         if mask.is_some_and(|m| m.data()[i] > 0) {
             out.object.push(s);
             out.object_bins.add(f64::from(at), err_mm);
@@ -328,6 +374,7 @@ pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -
     let mut all_scene: Vec<u64> = Vec::new();
     let mut all_object: Vec<u64> = Vec::new();
     let (mut all_scene_bins, mut all_object_bins) = (Binner::new(cfg.bins), Binner::new(cfg.bins));
+    let mut density = Density::new();
     let mut offset = 0u64;
     for (oi, frames) in per_object.into_iter().enumerate() {
         if frames.is_empty() {
@@ -342,6 +389,7 @@ pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -
             ob.extend_from_slice(&f.object);
             sb.merge(&f.scene_bins);
             obb.merge(&f.object_bins);
+            density.merge(&f.density);
         }
         all_scene_bins.merge(&sb);
         all_object_bins.merge(&obb);
@@ -370,5 +418,6 @@ pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -
     Ok(Report {
         schema_version: SCHEMA_VERSION,
         rows: scene_rows,
+        density: Some(density),
     })
 }

@@ -35,6 +35,9 @@ pub struct Args {
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
+    /// Also draw the binned curves and the attention/error density (.png or .svg).
+    #[arg(long, value_name = "FILE")]
+    plot: Option<std::path::PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -125,7 +128,19 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         seed: args.seed,
     };
     let bar = ui.progress();
+    if let Some(p) = &args.plot {
+        if !p.extension().is_some_and(|e| e == "png" || e == "svg") {
+            anyhow::bail!(
+                "{}: --plot: expected a file ending in .png or .svg",
+                p.display()
+            );
+        }
+    }
     let rep = correlate(&ds, &cfg, &bar)?;
+    if let Some(p) = &args.plot {
+        ra6d::report::plot::correlation_plot(&rep, p)?;
+        ui.info(format!("wrote {}", p.display()));
+    }
     let text = match args.format {
         Format::Json => serde_json::to_string_pretty(&rep)? + "\n",
         Format::Table => table(&rep, false).render(TableFormat::Text),

@@ -3,6 +3,7 @@
 //!
 //! Compute, then render: [`Table`] holds cells; [`Table::render`] formats them.
 
+pub mod plot;
 pub mod sheet;
 
 use crate::metrics::eval::EvalSummary;

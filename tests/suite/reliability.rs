@@ -81,6 +81,45 @@ fn dehaze_correlate_agp_pipeline() {
         "{}",
         r.stdout
     );
+    // the figure, as PNG and SVG
+    let png = d.join("corr.png");
+    let svg = d.join("corr.svg");
+    ra6d(&[
+        "-q",
+        "correlate",
+        "--dataset",
+        s(d),
+        "--bootstrap",
+        "10",
+        "--plot",
+        s(&png),
+    ])
+    .expect_code(0);
+    ra6d(&[
+        "-q",
+        "correlate",
+        "--dataset",
+        s(d),
+        "--bootstrap",
+        "10",
+        "--plot",
+        s(&svg),
+    ])
+    .expect_code(0);
+    assert_eq!(
+        ra6d::io::png::read_rgb(&png).unwrap().size(),
+        ra6d::image::ImageSize::new(1120, 480)
+    );
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
+    let r = ra6d(&[
+        "correlate",
+        "--dataset",
+        s(d),
+        "--plot",
+        s(&d.join("corr.gif")),
+    ]);
+    r.expect_code(2);
+    assert!(r.stderr.contains("--plot") && r.stdout.is_empty());
     ra6d(&["-q", "agp", "--dataset", s(d), "--points", "500"]).expect_code(0);
     let agp = d.join("test/000006/agp/000000.ply");
     let clean = d.join("test/000006/clean/cloud/000000.ply");
