@@ -642,8 +642,3 @@ fn write_scene_files(scene: &Path) -> Result<()> {
     bop::write_id_map(&scene.join("scene_gt.json"), &gts)?;
     bop::write_id_map(&scene.join("scene_gt_info.json"), &infos)
 }
-
-/// Names of the built-in objects, in the paper's order.
-pub fn builtin_names() -> Vec<String> {
-    meshes::NAMES.iter().map(|s| s.to_string()).collect()
-}
