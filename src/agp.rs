@@ -486,6 +486,8 @@ pub struct AgpConfig {
     pub rgb: RgbSource,
     /// Redo frames whose outputs exist.
     pub force: bool,
+    /// The part of the frames to process.
+    pub shard: crate::progress::Shard,
 }
 
 fn check_size(
@@ -614,6 +616,7 @@ pub fn agp_dataset(
     let frames = ds.frames(&cfg.split, &cfg.objects)?;
     Ok(crate::progress::run_batch(
         &frames,
+        cfg.shard,
         "frames",
         progress,
         |f| {

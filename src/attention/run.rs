@@ -29,6 +29,8 @@ pub struct DehazeConfig {
     pub method: Method,
     /// Redo frames whose outputs exist.
     pub force: bool,
+    /// The part of the frames to process.
+    pub shard: crate::progress::Shard,
 }
 
 fn one(scene: &Scene, im: u32, method: &Method) -> Result<()> {
@@ -71,7 +73,7 @@ pub fn dehaze_dataset(
     progress: &dyn Progress,
 ) -> Result<BatchReport> {
     let frames = ds.frames(&cfg.split, &cfg.objects)?;
-    Ok(run_batch(&frames, "frames", progress, |f| {
+    Ok(run_batch(&frames, cfg.shard, "frames", progress, |f| {
         let (scene, im) = (&f.scene, f.im_id);
         let done = scene.attention_path(im).exists()
             && (cfg.method == Method::Target || scene.restored_path(im).exists());

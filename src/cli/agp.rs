@@ -47,6 +47,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             Rgb::Raw => RgbSource::Raw,
         },
         force: args.force,
+        shard: args.select.shard,
     };
     let bar = ui.progress();
     let t0 = std::time::Instant::now();

@@ -44,6 +44,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         objects,
         method,
         force: args.force,
+        shard: args.select.shard,
     };
     let bar = ui.progress();
     let t0 = std::time::Instant::now();

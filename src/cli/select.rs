@@ -15,6 +15,10 @@ pub struct Selection {
     /// Objects whose frames to use (names or ids); default all.
     #[arg(long, value_name = "LIST")]
     pub objects: Option<String>,
+    /// Process only part I of N of the frames (frame k when k mod N = I), e.g. for a
+    /// Slurm array; outputs merge by file.
+    #[arg(long, value_name = "I/N", default_value = "0/1")]
+    pub shard: ra6d::progress::Shard,
 }
 
 impl Selection {

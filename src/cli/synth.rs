@@ -57,6 +57,10 @@ pub struct Args {
     /// Factor turning --mesh units into mm (1000 for metres).
     #[arg(long, default_value_t = 1.0)]
     mesh_scale: f64,
+    /// Render only part I of N of the frames (e.g. a Slurm array); a final run without
+    /// --shard keeps every frame and completes the scene JSON files.
+    #[arg(long, value_name = "I/N", default_value = "0/1")]
+    shard: ra6d::progress::Shard,
 }
 
 fn parse_size(s: &str) -> anyhow::Result<ImageSize> {
@@ -143,6 +147,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         size,
         params,
         write_optical_depth: args.write_optical_depth,
+        shard: args.shard,
     };
     let bar = ui.progress();
     let t0 = std::time::Instant::now();

@@ -66,6 +66,9 @@ pub struct SynthConfig {
     pub params: AerosolParams,
     /// Also write `aerosol/optical_depth/*.exr`.
     pub write_optical_depth: bool,
+    /// The part of the frames to render (the scene JSON files cover every frame whose
+    /// record exists, so a last unsharded run completes them once all shards are done).
+    pub shard: crate::progress::Shard,
 }
 
 /// What a run did.
@@ -553,10 +556,15 @@ pub fn run(cfg: &SynthConfig, progress: &dyn Progress) -> Result<SynthReport> {
         scene: PathBuf,
     }
     let mut jobs = Vec::new();
+    let mut k = 0usize;
     for split in &cfg.splits {
         for (ti, a) in assets.iter().enumerate() {
             let scene = cfg.out.join(split).join(format!("{:06}", a.obj_id));
             for im in 0..cfg.frames {
+                k += 1;
+                if !cfg.shard.keeps(k - 1) {
+                    continue;
+                }
                 jobs.push(Job {
                     split,
                     target: ti,

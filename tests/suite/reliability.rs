@@ -144,6 +144,34 @@ fn dehaze_correlate_agp_pipeline() {
         "{}",
         r.stderr
     );
+    // sharded: two halves write the same files as one run
+    let before = std::fs::read(&agp).unwrap();
+    ra6d(&[
+        "-q",
+        "agp",
+        "--dataset",
+        s(d),
+        "--points",
+        "500",
+        "--force",
+        "--shard",
+        "0/2",
+    ])
+    .expect_code(0);
+    ra6d(&[
+        "-q",
+        "agp",
+        "--dataset",
+        s(d),
+        "--points",
+        "500",
+        "--force",
+        "--shard",
+        "1/2",
+    ])
+    .expect_code(0);
+    assert_eq!(std::fs::read(&agp).unwrap(), before);
+    expect_error(&["agp", "--dataset", s(d), "--shard", "2/2"], &["--shard"]);
     // --rgb raw for the no-dehaze ablation
     ra6d(&[
         "-q",

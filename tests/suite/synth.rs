@@ -333,6 +333,13 @@ fn same_arguments_same_bytes_whatever_threads_and_resumption() {
     // the output validates
     let v = crate::util::ra6d(&["validate", s(&a)]);
     v.expect_code(0);
+    // two shards and a completing run give the same bytes too
+    let sh = t.path().join("sh");
+    synth(&sh, "2", &["--shard", "0/2"]);
+    synth(&sh, "1", &["--shard", "1/2"]);
+    let log = synth(&sh, "2", &[]);
+    assert!(log.contains("0 frame pairs rendered, 8 kept"), "{log}");
+    assert_same_tree(&a, &sh);
     // another seed gives other frames
     let c = t.path().join("c");
     synth(&c, "2", &["--seed", "1"]);
