@@ -9,6 +9,7 @@
 //! more aerosol = less reliable depth). Arrays in, structs out: no files.
 
 pub mod filters;
+pub mod net;
 pub mod priors;
 pub mod run;
 

@@ -8,8 +8,10 @@ use crate::io::{exr, png};
 use crate::progress::{run_batch, BatchReport, Progress};
 
 /// The attention source.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone)]
 pub enum Method {
+    /// The learned SCANet-style network.
+    Net(std::sync::Arc<super::net::Dehazer>),
     /// Dark channel prior.
     Dcp(DcpParams),
     /// Colour attenuation prior.
@@ -57,6 +59,11 @@ fn one(scene: &Scene, im: u32, method: &Method) -> Result<()> {
             png::write_rgb(&scene.restored_path(im), &d.restored)?;
             exr::write_float_map(&scene.attention_path(im), &d.attention)
         }
+        Method::Net(n) => {
+            let d = n.run(&hazy);
+            png::write_rgb(&scene.restored_path(im), &d.restored)?;
+            exr::write_float_map(&scene.attention_path(im), &d.attention)
+        }
         Method::Cap(p) => {
             let d = cap(&hazy, p);
             png::write_rgb(&scene.restored_path(im), &d.restored)?;
@@ -76,7 +83,7 @@ pub fn dehaze_dataset(
     Ok(run_batch(&frames, cfg.shard, "frames", progress, |f| {
         let (scene, im) = (&f.scene, f.im_id);
         let done = scene.attention_path(im).exists()
-            && (cfg.method == Method::Target || scene.restored_path(im).exists());
+            && (matches!(cfg.method, Method::Target) || scene.restored_path(im).exists());
         if done && !cfg.force {
             return Ok(false);
         }

@@ -7,7 +7,8 @@ use ra6d::attention::{CapParams, DcpParams};
 /// Write `aerosol/restored/*.png` and `aerosol/attention/*.exr` (one float32 channel `Y`,
 /// [0, 1], high = unreliable) for every frame of a split.
 ///
-/// Methods: `dcp` (dark channel prior, 15×15 patch, ω 0.95, t0 0.1, guided filter r 60),
+/// Methods: `net` (the SCANet-style network trained by `ra6d train-dehaze`, --model),
+/// `dcp` (dark channel prior, 15×15 patch, ω 0.95, t0 0.1, guided filter r 60),
 /// `cap` (colour attenuation prior), `target` (the pair-derived target Y_aerosol −
 /// Y_clean, min-max normalised; attention only, needs the clean half). Frames are done in
 /// parallel; existing outputs are kept unless --force. A bad frame is reported and the
@@ -20,6 +21,9 @@ pub struct Args {
     /// Attention source.
     #[arg(long, value_enum)]
     method: MethodArg,
+    /// Model directory of `--method net` (from `ra6d train-dehaze`).
+    #[arg(long, value_name = "MODEL_DIR")]
+    model: Option<std::path::PathBuf>,
     /// Redo frames whose outputs exist.
     #[arg(long)]
     force: bool,
@@ -27,6 +31,7 @@ pub struct Args {
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum MethodArg {
+    Net,
     Dcp,
     Cap,
     Target,
@@ -38,6 +43,14 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         MethodArg::Dcp => Method::Dcp(DcpParams::default()),
         MethodArg::Cap => Method::Cap(CapParams::default()),
         MethodArg::Target => Method::Target,
+        MethodArg::Net => {
+            let dir = args.model.as_ref().ok_or_else(|| {
+                anyhow::anyhow!("--method net: pass --model MODEL_DIR (from `ra6d train-dehaze`)")
+            })?;
+            Method::Net(std::sync::Arc::new(ra6d::attention::net::Dehazer::load(
+                dir,
+            )?))
+        }
     };
     let cfg = DehazeConfig {
         split: args.select.split.clone(),

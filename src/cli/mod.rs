@@ -12,6 +12,7 @@ mod select;
 mod sheet;
 mod synth;
 mod table;
+mod train_dehaze;
 mod validate;
 
 use clap::{Parser, Subcommand};
@@ -59,8 +60,10 @@ enum Command {
     Synth(synth::Args),
     /// Draw a contact sheet of frames (clean vs aerosol RGB, depth, optical depth).
     Sheet(sheet::Args),
-    /// Restored images and attention maps (DCP, CAP or the pair-derived target).
+    /// Restored images and attention maps (network, DCP, CAP or the pair target).
     Dehaze(dehaze::Args),
+    /// Train the SCANet-style dehazing network on a split's clean/aerosol pairs.
+    TrainDehaze(train_dehaze::Args),
     /// Spearman correlation between attention and depth error (the paper's Fig. 2).
     Correlate(correlate::Args),
     /// Attention-Guided Point clouds (10-D) and their clean twins (9-D), as PLY.
@@ -123,6 +126,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         Command::Synth(a) => synth::run(a, ui),
         Command::Sheet(a) => sheet::run(a, ui),
         Command::Dehaze(a) => dehaze::run(a, ui),
+        Command::TrainDehaze(a) => train_dehaze::run(a, ui),
         Command::Correlate(a) => correlate::run(a, ui),
         Command::Agp(a) => agp::run(a, ui),
         Command::Quality(a) => quality::run(a, ui),

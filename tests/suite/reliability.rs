@@ -291,3 +291,85 @@ fn bad_inputs() {
         &["clean"],
     );
 }
+
+#[test]
+fn train_dehaze_then_dehaze_with_the_network() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path().join("d");
+    ra6d(&[
+        "-q",
+        "synth",
+        "--out",
+        s(&d),
+        "--objects",
+        "glue",
+        "--frames",
+        "1",
+        "--size",
+        "160x120",
+    ])
+    .expect_code(0);
+    let m = t.path().join("model");
+    let r = ra6d(&[
+        "train-dehaze",
+        "--dataset",
+        s(&d),
+        "--epochs",
+        "2",
+        "--steps",
+        "2",
+        "--batch",
+        "2",
+        "--crop",
+        "32",
+        "--out",
+        s(&m),
+    ]);
+    r.expect_code(0);
+    assert!(r.stderr.contains("epoch 2/2: loss"), "{}", r.stderr);
+    let log = std::fs::read_to_string(m.join("train_log.csv")).unwrap();
+    assert_eq!(log.lines().count(), 3, "{log}");
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(m.join("config.json")).unwrap()).unwrap();
+    assert_eq!(info["epochs_done"], 2);
+    // the saved weights reload and give what `ra6d dehaze --method net` writes
+    ra6d(&[
+        "-q",
+        "dehaze",
+        "--dataset",
+        s(&d),
+        "--method",
+        "net",
+        "--model",
+        s(&m),
+    ])
+    .expect_code(0);
+    let net = ra6d::attention::net::Dehazer::load(&m).unwrap();
+    let hazy = ra6d::io::png::read_rgb(&d.join("test/000011/aerosol/rgb/000000.png")).unwrap();
+    let out = net.run(&hazy);
+    assert_eq!(
+        out.restored,
+        ra6d::io::png::read_rgb(&d.join("test/000011/aerosol/restored/000000.png")).unwrap()
+    );
+    assert_eq!(
+        out.attention,
+        ra6d::io::exr::read_float_map(&d.join("test/000011/aerosol/attention/000000.exr")).unwrap()
+    );
+    // --method net without --model, and a missing model
+    expect_error(
+        &["dehaze", "--dataset", s(&d), "--method", "net"],
+        &["--model"],
+    );
+    expect_error(
+        &[
+            "dehaze",
+            "--dataset",
+            s(&d),
+            "--method",
+            "net",
+            "--model",
+            s(&t.path().join("nope")),
+        ],
+        &["config.json"],
+    );
+}

@@ -1,0 +1,553 @@
+//! A compact SCANet-style dehazing network (burn 0.22, Flex backend on CPU).
+//!
+//! Attention branch: conv 7×7 (3 → C) + ReLU, residual blocks with channel attention
+//! (global pooling → 1×1 convs → sigmoid) and dilated spatial attention (3×3 convs with
+//! dilation 1, 2, 3 → 1×1 → sigmoid), conv 7×7 (C → 1) + sigmoid = the attention map m.
+//! Reconstruction branch gated by it: x' = α·m·x + (1 − α)·x (α learnable, 0.25 at
+//! start), a stride-2 encoder, residual blocks, transposed convolutions back, and a
+//! residual output J = x' + Δ. Loss: SmoothL1(J, clean) + 0.3·SmoothL1(m, m_target).
+//! No GAN, VGG or SSIM term (see docs/results.md).
+
+use burn::module::{Module, Param};
+use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
+use burn::nn::PaddingConfig2d;
+use burn::tensor::activation::{relu, sigmoid};
+use burn::tensor::{Device, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+/// Network widths and depths (saved as `config.json` in the model directory).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NetConfig {
+    /// Channels of the attention branch.
+    pub attention_width: usize,
+    /// Residual blocks of the attention branch.
+    pub attention_blocks: usize,
+    /// Channels of the reconstruction branch's first stage (×2, ×4 below).
+    pub recon_width: usize,
+    /// Residual blocks at the reconstruction branch's lowest resolution.
+    pub recon_blocks: usize,
+    /// Initial α of the attention gate.
+    pub alpha: f32,
+}
+
+impl Default for NetConfig {
+    fn default() -> Self {
+        NetConfig {
+            attention_width: 16,
+            attention_blocks: 3,
+            recon_width: 16,
+            recon_blocks: 2,
+            alpha: 0.25,
+        }
+    }
+}
+
+fn conv(cin: usize, cout: usize, k: usize, dilation: usize, stride: usize, dev: &Device) -> Conv2d {
+    let p = dilation * (k / 2);
+    Conv2dConfig::new([cin, cout], [k, k])
+        .with_stride([stride, stride])
+        .with_dilation([dilation, dilation])
+        .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
+        .init(dev)
+}
+
+/// Residual block with channel and dilated spatial attention.
+#[derive(Module, Debug)]
+pub struct AttnBlock {
+    c1: Conv2d,
+    c2: Conv2d,
+    ca1: Conv2d,
+    ca2: Conv2d,
+    sa: Vec<Conv2d>,
+    sa_out: Conv2d,
+}
+
+impl AttnBlock {
+    fn new(c: usize, dev: &Device) -> Self {
+        AttnBlock {
+            c1: conv(c, c, 3, 1, 1, dev),
+            c2: conv(c, c, 3, 1, 1, dev),
+            ca1: conv(c, (c / 4).max(1), 1, 1, 1, dev),
+            ca2: conv((c / 4).max(1), c, 1, 1, 1, dev),
+            sa: (1..=3).map(|d| conv(c, 1, 3, d, 1, dev)).collect(),
+            sa_out: conv(3, 1, 1, 1, 1, dev),
+        }
+    }
+
+    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let [b, c, h, w] = x.dims();
+        let y = self.c2.forward(relu(self.c1.forward(x.clone())));
+        let pooled = y.clone().mean_dim(2).mean_dim(3);
+        let ca = sigmoid(self.ca2.forward(relu(self.ca1.forward(pooled))));
+        let y = y * ca.expand([b, c, h, w]);
+        let sa: Vec<Tensor<4>> = self.sa.iter().map(|s| s.forward(y.clone())).collect();
+        let sa = sigmoid(self.sa_out.forward(Tensor::cat(sa, 1)));
+        x + y * sa.expand([b, c, h, w])
+    }
+}
+
+/// The dehazing network.
+#[derive(Module, Debug)]
+pub struct DehazeNet {
+    a_head: Conv2d,
+    a_blocks: Vec<AttnBlock>,
+    a_tail: Conv2d,
+    alpha: Param<Tensor<1>>,
+    r_in: Conv2d,
+    r_down1: Conv2d,
+    r_down2: Conv2d,
+    r_blocks: Vec<AttnBlock>,
+    r_up1: ConvTranspose2d,
+    r_up2: ConvTranspose2d,
+    r_out: Conv2d,
+}
+
+/// Output of [`DehazeNet::forward`].
+#[derive(Debug, Clone)]
+pub struct NetOutput {
+    /// Restored image [B, 3, H, W] in (about) [0, 1].
+    pub restored: Tensor<4>,
+    /// Attention map [B, 1, H, W] in [0, 1].
+    pub attention: Tensor<4>,
+}
+
+impl DehazeNet {
+    /// A freshly initialised network on `dev`.
+    pub fn new(cfg: &NetConfig, dev: &Device) -> Self {
+        let (a, r) = (cfg.attention_width, cfg.recon_width);
+        let up = |cin: usize, cout: usize| {
+            ConvTranspose2dConfig::new([cin, cout], [4, 4])
+                .with_stride([2, 2])
+                .with_padding([1, 1])
+                .init(dev)
+        };
+        DehazeNet {
+            a_head: conv(3, a, 7, 1, 1, dev),
+            a_blocks: (0..cfg.attention_blocks)
+                .map(|_| AttnBlock::new(a, dev))
+                .collect(),
+            a_tail: conv(a, 1, 7, 1, 1, dev),
+            alpha: Param::from_tensor(Tensor::from_data(
+                TensorData::new(vec![cfg.alpha], [1]),
+                dev,
+            )),
+            r_in: conv(3, r, 3, 1, 1, dev),
+            r_down1: conv(r, 2 * r, 3, 1, 2, dev),
+            r_down2: conv(2 * r, 4 * r, 3, 1, 2, dev),
+            r_blocks: (0..cfg.recon_blocks)
+                .map(|_| AttnBlock::new(4 * r, dev))
+                .collect(),
+            r_up1: up(4 * r, 2 * r),
+            r_up2: up(2 * r, r),
+            r_out: conv(r, 3, 3, 1, 1, dev),
+        }
+    }
+
+    /// Runs the network on hazy images [B, 3, H, W] in [0, 1]; H and W divisible by 4.
+    pub fn forward(&self, x: Tensor<4>) -> NetOutput {
+        let [b, _, h, w] = x.dims();
+        let mut y = relu(self.a_head.forward(x.clone()));
+        for blk in &self.a_blocks {
+            y = blk.forward(y);
+        }
+        let m = sigmoid(self.a_tail.forward(y));
+        let alpha = self.alpha.val().reshape([1, 1, 1, 1]).expand([b, 3, h, w]);
+        let m3 = m.clone().expand([b, 3, h, w]);
+        let gated = alpha.clone() * m3 * x.clone() + (alpha.neg() + 1.0) * x;
+        let e0 = relu(self.r_in.forward(gated.clone()));
+        let e1 = relu(self.r_down1.forward(e0.clone()));
+        let mut z = relu(self.r_down2.forward(e1.clone()));
+        for blk in &self.r_blocks {
+            z = blk.forward(z);
+        }
+        let u1 = relu(self.r_up1.forward(z)) + e1;
+        let u2 = relu(self.r_up2.forward(u1)) + e0;
+        let restored = gated + self.r_out.forward(u2);
+        NetOutput {
+            restored,
+            attention: m,
+        }
+    }
+}
+
+/// Training settings of `ra6d train-dehaze`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Epochs.
+    pub epochs: usize,
+    /// Optimiser steps per epoch.
+    pub steps_per_epoch: usize,
+    /// Crops per step.
+    pub batch: usize,
+    /// Crop side (px, multiple of 4).
+    pub crop: usize,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Seed of the initialisation and the crops.
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            epochs: 8,
+            steps_per_epoch: 60,
+            batch: 4,
+            crop: 128,
+            lr: 1e-3,
+            seed: 0,
+        }
+    }
+}
+
+/// What a model directory's `config.json` holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelInfo {
+    /// `ra6d-dehaze-net`.
+    pub kind: String,
+    /// Architecture.
+    pub net: NetConfig,
+    /// Training settings.
+    pub train: TrainConfig,
+    /// Training data (dataset folder and split) and pairs used.
+    pub data: String,
+    /// Epochs completed.
+    pub epochs_done: usize,
+    /// Mean loss of each completed epoch.
+    pub losses: Vec<f64>,
+}
+
+/// One training pair in memory: hazy and clean RGB (u8, interleaved) and the target map
+/// quantised to u8.
+struct Pair {
+    w: usize,
+    h: usize,
+    hazy: Vec<u8>,
+    clean: Vec<u8>,
+    target: Vec<u8>,
+}
+
+fn crops(
+    pairs: &[Pair],
+    cfg: &TrainConfig,
+    rng: &mut impl rand::Rng,
+    dev: &Device,
+) -> (Tensor<4>, Tensor<4>, Tensor<4>) {
+    let (b, c) = (cfg.batch, cfg.crop);
+    let (mut x, mut y, mut m) = (
+        Vec::with_capacity(b * 3 * c * c),
+        Vec::with_capacity(b * 3 * c * c),
+        Vec::with_capacity(b * c * c),
+    );
+    let mut xs = vec![0f32; 3 * c * c];
+    let mut ys = vec![0f32; 3 * c * c];
+    for _ in 0..b {
+        let p = &pairs[rng.random_range(0..pairs.len())];
+        let (u0, v0) = (rng.random_range(0..=p.w - c), rng.random_range(0..=p.h - c));
+        for ch in 0..3 {
+            for v in 0..c {
+                for u in 0..c {
+                    let i = ((v0 + v) * p.w + u0 + u) * 3 + ch;
+                    xs[(ch * c + v) * c + u] = f32::from(p.hazy[i]) / 255.0;
+                    ys[(ch * c + v) * c + u] = f32::from(p.clean[i]) / 255.0;
+                }
+            }
+        }
+        x.extend_from_slice(&xs);
+        y.extend_from_slice(&ys);
+        for v in 0..c {
+            for u in 0..c {
+                m.push(f32::from(p.target[(v0 + v) * p.w + u0 + u]) / 255.0);
+            }
+        }
+    }
+    let t = |v: Vec<f32>, ch: usize| Tensor::<4>::from_data(TensorData::new(v, [b, ch, c, c]), dev);
+    (t(x, 3), t(y, 3), t(m, 1))
+}
+
+/// Trains the network on the pairs of `split` and writes `out/{config.json,
+/// model.safetensors, train_log.csv}` after every epoch. `log` receives (epoch, mean loss).
+pub fn train(
+    ds: &crate::dataset::Dataset,
+    split: &str,
+    net_cfg: &NetConfig,
+    cfg: &TrainConfig,
+    out: &std::path::Path,
+    log: &dyn Fn(usize, f64),
+) -> crate::Result<ModelInfo> {
+    use crate::dataset::Condition;
+    use burn::optim::{AdamConfig, GradientsParams};
+    use burn::store::{ModuleSnapshot, SafetensorsStore};
+    use rand::SeedableRng;
+    if cfg.crop == 0
+        || cfg.crop % 4 != 0
+        || cfg.batch == 0
+        || cfg.epochs == 0
+        || cfg.steps_per_epoch == 0
+    {
+        return Err(crate::Error::Usage(
+            "--crop must be a positive multiple of 4; --batch, --epochs, --steps positive".into(),
+        ));
+    }
+    let frames = ds.frames(split, &[])?;
+    let mut pairs = Vec::new();
+    for f in &frames {
+        let hazy = crate::io::png::read_rgb(&f.scene.rgb_path(Condition::Aerosol, f.im_id))?;
+        let clean_path = f.scene.rgb_path(Condition::Clean, f.im_id);
+        if !clean_path.exists() {
+            continue;
+        }
+        let clean = crate::io::png::read_rgb(&clean_path)?;
+        if clean.size() != hazy.size() || hazy.width() < cfg.crop || hazy.height() < cfg.crop {
+            continue;
+        }
+        let target = super::target(&clean, &hazy)
+            .data()
+            .iter()
+            .map(|v| (v * 255.0).round() as u8)
+            .collect();
+        pairs.push(Pair {
+            w: hazy.width(),
+            h: hazy.height(),
+            hazy: hazy.into_vec(),
+            clean: clean.into_vec(),
+            target,
+        });
+    }
+    if pairs.is_empty() {
+        return Err(crate::Error::Usage(format!(
+            "split {split}: no clean/aerosol pairs at least {0}×{0} to train on",
+            cfg.crop
+        )));
+    }
+    let base = Device::flex();
+    base.seed(cfg.seed);
+    let dev = base.clone().autodiff();
+    let mut net = DehazeNet::new(net_cfg, &dev);
+    let mut optim = AdamConfig::new().init();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
+    let loss_fn = burn::nn::loss::SmoothL1LossConfig::new().init();
+    let mut info = ModelInfo {
+        kind: "ra6d-dehaze-net".into(),
+        net: net_cfg.clone(),
+        train: cfg.clone(),
+        data: format!("{} split {split}, {} pairs", ds.root.display(), pairs.len()),
+        epochs_done: 0,
+        losses: Vec::new(),
+    };
+    let mut csv = String::from("epoch,loss\n");
+    for epoch in 0..cfg.epochs {
+        let mut total = 0.0;
+        for _ in 0..cfg.steps_per_epoch {
+            let (x, y, m) = crops(&pairs, cfg, &mut rng, &dev);
+            let o = net.forward(x);
+            let loss = loss_fn.forward(o.restored, y).mean()
+                + loss_fn.forward(o.attention, m).mean() * 0.3;
+            total += f64::from(loss.clone().into_scalar::<f32>());
+            let grads = GradientsParams::from_grads(loss.backward(), &net);
+            net = optim.step(cfg.lr, net, grads);
+        }
+        let mean = total / cfg.steps_per_epoch as f64;
+        info.epochs_done = epoch + 1;
+        info.losses.push(mean);
+        csv.push_str(&format!("{},{mean}\n", epoch + 1));
+        log(epoch + 1, mean);
+        // checkpoint: weights (written to a temp name, then renamed), config, log
+        let weights = out.join("model.safetensors");
+        let tmp = out.join(".model.safetensors.tmp");
+        std::fs::create_dir_all(out).map_err(|e| crate::Error::io(out, e))?;
+        net.valid()
+            .save_into(&mut SafetensorsStore::from_file(&tmp).overwrite(true))
+            .map_err(|e| crate::Error::invalid(&weights, "weights", e.to_string()))?;
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let _ = std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o644));
+        }
+        std::fs::rename(&tmp, &weights).map_err(|e| crate::Error::io(&weights, e))?;
+        let cfg_json =
+            serde_json::to_string_pretty(&info).map_err(|source| crate::Error::Json {
+                path: out.join("config.json"),
+                source,
+            })?;
+        crate::io::write_bytes_atomic(&out.join("config.json"), (cfg_json + "\n").as_bytes())?;
+        crate::io::write_bytes_atomic(&out.join("train_log.csv"), csv.as_bytes())?;
+    }
+    Ok(info)
+}
+
+/// A trained network ready for inference.
+pub struct Dehazer {
+    net: DehazeNet,
+    dev: Device,
+    /// The model's `config.json`.
+    pub info: ModelInfo,
+}
+
+impl std::fmt::Debug for Dehazer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Dehazer").field("info", &self.info).finish()
+    }
+}
+
+impl Dehazer {
+    /// Loads `dir/config.json` and `dir/model.safetensors`.
+    pub fn load(dir: &std::path::Path) -> crate::Result<Dehazer> {
+        use burn::store::{ModuleSnapshot, SafetensorsStore};
+        let info: ModelInfo = crate::dataset::bop::read_json(&dir.join("config.json"))?;
+        let dev = Device::flex();
+        let mut net = DehazeNet::new(&info.net, &dev);
+        let weights = dir.join("model.safetensors");
+        if !weights.exists() {
+            return Err(crate::Error::io(
+                &weights,
+                std::io::Error::new(std::io::ErrorKind::NotFound, "model weights not found"),
+            ));
+        }
+        let res = net
+            .load_from(&mut SafetensorsStore::from_file(&weights))
+            .map_err(|e| crate::Error::invalid(&weights, "weights", e.to_string()))?;
+        if !res.missing.is_empty() || !res.errors.is_empty() {
+            return Err(crate::Error::invalid(
+                &weights,
+                "weights",
+                format!("missing {:?}, errors {:?}", res.missing, res.errors),
+            ));
+        }
+        Ok(Dehazer { net, dev, info })
+    }
+
+    /// Restores one image: restored RGB and attention map. The image is padded by edge
+    /// replication to a multiple of 4 and cropped back.
+    pub fn run(&self, img: &crate::image::RgbImage) -> super::Dehazed {
+        let (w, h) = (img.width(), img.height());
+        let (pw, ph) = (w.div_ceil(4) * 4, h.div_ceil(4) * 4);
+        let mut x = vec![0f32; 3 * pw * ph];
+        for c in 0..3 {
+            for v in 0..ph {
+                for u in 0..pw {
+                    x[(c * ph + v) * pw + u] =
+                        f32::from(img.pixel(u.min(w - 1), v.min(h - 1))[c]) / 255.0;
+                }
+            }
+        }
+        let t = Tensor::<4>::from_data(TensorData::new(x, [1, 3, ph, pw]), &self.dev);
+        let o = self.net.forward(t);
+        let r: Vec<f32> = o
+            .restored
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap_or_default();
+        let m: Vec<f32> = o
+            .attention
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap_or_default();
+        let size = img.size();
+        let mut restored = crate::image::RgbImage::new(size);
+        let mut attention = crate::image::FloatMap::new(size);
+        if r.len() == 3 * pw * ph && m.len() == pw * ph {
+            for v in 0..h {
+                for u in 0..w {
+                    let p = restored.pixel_mut(u, v);
+                    for c in 0..3 {
+                        p[c] = (r[(c * ph + v) * pw + u].clamp(0.0, 1.0) * 255.0).round() as u8;
+                    }
+                    attention.set(u, v, m[v * pw + u].clamp(0.0, 1.0));
+                }
+            }
+        }
+        super::Dehazed {
+            restored,
+            attention,
+            airlight: [0.0; 3],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::optim::{AdamConfig, GradientsParams};
+
+    fn tiny() -> NetConfig {
+        NetConfig {
+            attention_width: 4,
+            attention_blocks: 1,
+            recon_width: 4,
+            recon_blocks: 1,
+            alpha: 0.25,
+        }
+    }
+
+    fn batch(dev: &Device, seed: u64) -> (Tensor<4>, Tensor<4>, Tensor<4>) {
+        let n = 2 * 16 * 24;
+        let v = |k: u64, len: usize| -> Vec<f32> {
+            (0..len as u64)
+                .map(|i| {
+                    crate::synth::noise::unit(crate::synth::noise::hash(seed + k, &[i])) as f32
+                })
+                .collect()
+        };
+        let clean = v(1, 3 * n);
+        let m = v(2, n);
+        // hazy = clean·(1 − m) + 0.9·m, per pixel, all channels
+        let hazy: Vec<f32> = clean
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let (b, rest) = (i / (3 * 16 * 24), i % (16 * 24));
+                let mm = m[b * 16 * 24 + rest];
+                c * (1.0 - mm) + 0.9 * mm
+            })
+            .collect();
+        let t =
+            |d: Vec<f32>, c: usize| Tensor::<4>::from_data(TensorData::new(d, [2, c, 16, 24]), dev);
+        (t(hazy, 3), t(clean, 3), t(m, 1))
+    }
+
+    #[test]
+    fn shapes_and_ranges() {
+        let dev = Device::flex();
+        let net = DehazeNet::new(&tiny(), &dev);
+        let (x, _, _) = batch(&dev, 0);
+        let o = net.forward(x);
+        assert_eq!(o.restored.dims(), [2, 3, 16, 24]);
+        assert_eq!(o.attention.dims(), [2, 1, 16, 24]);
+        let m: Vec<f32> = o
+            .attention
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap();
+        assert!(m.iter().all(|v| (0.0..=1.0).contains(v)));
+    }
+
+    #[test]
+    fn training_steps_reduce_the_loss() {
+        let base = Device::flex();
+        base.seed(3);
+        let dev = base.autodiff();
+        let mut net = DehazeNet::new(&tiny(), &dev);
+        let mut optim = AdamConfig::new().init();
+        let loss_fn = burn::nn::loss::SmoothL1LossConfig::new().init();
+        let (x, y, m) = batch(&dev, 7);
+        let mut first = 0.0;
+        let mut last = 0.0;
+        for step in 0..40 {
+            let o = net.forward(x.clone());
+            let loss = loss_fn.forward(o.restored, y.clone()).mean()
+                + loss_fn.forward(o.attention, m.clone()).mean() * 0.3;
+            let l = f64::from(loss.clone().into_scalar::<f32>());
+            if step == 0 {
+                first = l;
+            }
+            last = l;
+            let grads = GradientsParams::from_grads(loss.backward(), &net);
+            net = optim.step(1e-2, net, grads);
+        }
+        assert!(last < 0.7 * first, "loss {first} → {last}");
+    }
+}
