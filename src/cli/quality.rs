@@ -1,7 +1,7 @@
 //! `ra6d quality`: PSNR and SSIM of restored (or raw aerosol) images against the clean ones.
 
 use super::{Status, Ui};
-use ra6d::dataset::{bop, Condition, Dataset};
+use ra6d::dataset::{Condition, Dataset};
 use ra6d::io::png;
 use ra6d::metrics::image::{psnr, ssim};
 use ra6d::report::{Align, Cell, Table, TableFormat};
@@ -42,14 +42,11 @@ enum Format {
 
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let ds = Dataset::open(&args.dataset)?;
-    let mut jobs = Vec::new();
-    for scene in ds.scenes(&args.split)? {
-        let gt = bop::read_scene_gt(&scene.gt_path())?;
-        for (im, list) in gt {
-            let obj = list.first().map_or(0, |g| g.obj_id);
-            jobs.push((scene.clone(), im, obj));
-        }
-    }
+    let jobs: Vec<_> = ds
+        .frames(&args.split, &[])?
+        .into_iter()
+        .filter_map(|f| f.objects.first().map(|&o| (f.scene, f.im_id, o)))
+        .collect();
     let bar = ui.progress();
     ra6d::progress::Progress::start(&bar, jobs.len() as u64, "frames");
     let scores: Vec<anyhow::Result<(u32, f64, f64)>> = jobs
