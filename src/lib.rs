@@ -24,6 +24,7 @@ pub mod geometry;
 pub mod image;
 pub mod io;
 pub mod metrics;
+pub mod nn;
 pub mod progress;
 pub mod report;
 pub mod stats;

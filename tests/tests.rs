@@ -11,6 +11,8 @@ mod bad_input;
 mod eval;
 #[path = "suite/reliability.rs"]
 mod reliability;
+#[path = "suite/render.rs"]
+mod render;
 #[path = "suite/sample_data.rs"]
 mod sample_data;
 #[path = "suite/synth.rs"]

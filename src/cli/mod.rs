@@ -5,13 +5,16 @@ mod agp;
 mod correlate;
 mod dehaze;
 mod eval;
+mod infer;
 mod inspect;
 mod progress;
 mod quality;
+mod render;
 mod select;
 mod sheet;
 mod synth;
 mod table;
+mod train;
 mod train_dehaze;
 mod validate;
 
@@ -62,6 +65,10 @@ enum Command {
     Sheet(sheet::Args),
     /// Restored images and attention maps (network, DCP, CAP or the pair target).
     Dehaze(dehaze::Args),
+    /// Train the pose network: a teacher on clean frames, or a student distilled from it.
+    Train(train::Args),
+    /// Estimate poses with a trained pose model (writes a BOP results CSV + sidecar).
+    Infer(infer::Args),
     /// Train the SCANet-style dehazing network on a split's clean/aerosol pairs.
     TrainDehaze(train_dehaze::Args),
     /// Spearman correlation between attention and depth error (the paper's Fig. 2).
@@ -70,6 +77,8 @@ enum Command {
     Agp(agp::Args),
     /// PSNR / SSIM of restored (or raw aerosol) images against the clean ones.
     Quality(quality::Args),
+    /// Draw estimated and ground-truth poses over the RGB, with the attention map beside it.
+    Render(render::Args),
 }
 
 /// How chatty stderr is; handed to every subcommand.
@@ -126,10 +135,13 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         Command::Synth(a) => synth::run(a, ui),
         Command::Sheet(a) => sheet::run(a, ui),
         Command::Dehaze(a) => dehaze::run(a, ui),
+        Command::Train(a) => train::run(a, ui),
+        Command::Infer(a) => infer::run(a, ui),
         Command::TrainDehaze(a) => train_dehaze::run(a, ui),
         Command::Correlate(a) => correlate::run(a, ui),
         Command::Agp(a) => agp::run(a, ui),
         Command::Quality(a) => quality::run(a, ui),
+        Command::Render(a) => render::run(a, ui),
     }
 }
 

@@ -4,6 +4,7 @@
 //! Compute, then render: [`Table`] holds cells; [`Table::render`] formats them.
 
 pub mod plot;
+pub mod render;
 pub mod sheet;
 
 use crate::metrics::eval::EvalSummary;

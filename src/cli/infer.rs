@@ -1,0 +1,162 @@
+//! `ra6d infer`: poses of a scene or a split from a trained pose model.
+
+use super::{Status, Ui};
+use ra6d::dataset::{Dataset, Scene};
+use ra6d::nn::infer::{infer_frames, Predictor};
+use std::path::{Path, PathBuf};
+
+/// Estimate 6D poses with a trained pose model: (students) dehaze at the network's image
+/// scale → AGP in memory → network → for each object, the points labelled as it vote for
+/// the centre (MeanShift, Gaussian, bandwidth 0.04 m), the centre cluster's inliers vote
+/// for the keypoints, and a Kabsch fit of model to voted keypoints gives the pose.
+///
+/// A student reads the aerosol frames, a teacher the clean ones. Writes a BOP results CSV
+/// (default `<dataset>/predictions/<model name>.csv`) and its sidecar `<file>.json` with
+/// the method, condition, model config, variant flags and mean per-stage milliseconds
+/// (read, dehaze, agp, network, voting, fit, total). Timings are per frame as measured
+/// inside each frame: with --jobs 1 they are latencies, with more jobs frames share the
+/// cores.
+#[derive(Debug, clap::Args)]
+#[command(long_about)]
+pub struct Args {
+    /// The model directory (`ra6d train --out`).
+    #[arg(long, value_name = "MODEL_DIR")]
+    model: PathBuf,
+    /// One scene folder (`DATASET/SPLIT/SCENE`), instead of --dataset.
+    #[arg(long, value_name = "SCENE_DIR", conflicts_with = "dataset")]
+    scene: Option<PathBuf>,
+    /// The dataset folder.
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// The split (with --dataset).
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Objects whose frames to process (names or ids); default all the model knows.
+    #[arg(long, value_name = "LIST")]
+    objects: Option<String>,
+    /// Frames processed at once (default: the number of CPUs).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Seed of the point draw.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output CSV.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+fn model_name(dir: &Path) -> String {
+    std::fs::canonicalize(dir)
+        .ok()
+        .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .unwrap_or_else(|| "model".into())
+}
+
+pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
+    let (ds, scene) = match (&args.scene, &args.dataset) {
+        (Some(s), _) => {
+            let scene = Scene::open(s)?;
+            let root = s
+                .canonicalize()
+                .ok()
+                .and_then(|p| p.parent().and_then(|p| p.parent()).map(Path::to_path_buf))
+                .ok_or_else(|| anyhow::anyhow!("{}: expected DATASET/SPLIT/SCENE", s.display()))?;
+            (Dataset::open(&root)?, Some(scene))
+        }
+        (None, Some(d)) => (Dataset::open(d)?, None),
+        (None, None) => anyhow::bail!("give --dataset DIR or --scene SCENE_DIR"),
+    };
+    let pred = Predictor::load(&args.model, &ds)?;
+    let objects = match &args.objects {
+        Some(s) => {
+            let o = ds.resolve_objects(s)?;
+            pred.check_objects(&o, &args.model)?;
+            o
+        }
+        None => pred.info.objects.clone(),
+    };
+    let frames = match &scene {
+        Some(sc) => {
+            let split = sc
+                .dir
+                .parent()
+                .and_then(|p| p.file_name())
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            ds.frames(&split, &objects)?
+                .into_iter()
+                .filter(|f| f.scene.id == sc.id)
+                .collect::<Vec<_>>()
+        }
+        None => ds.frames(&args.split, &objects)?,
+    };
+    if frames.is_empty() {
+        anyhow::bail!("no frames to process (objects {objects:?})");
+    }
+    let jobs = args.jobs.unwrap_or_else(rayon::current_num_threads).max(1);
+    let condition = if pred.info.is_student() {
+        "aerosol"
+    } else {
+        "clean"
+    };
+    ui.info(format!(
+        "{} ({}), {} frames, {condition} condition, {jobs} at a time",
+        args.model.display(),
+        pred.info.method_name(),
+        frames.len()
+    ));
+    let bar = ui.progress();
+    let rep = infer_frames(&pred, &frames, jobs, args.seed, &bar)?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        ds.root
+            .join("predictions")
+            .join(format!("{}.csv", model_name(&args.model)))
+    });
+    if let Some(p) = out.parent() {
+        if !p.as_os_str().is_empty() {
+            std::fs::create_dir_all(p)?;
+        }
+    }
+    ra6d::dataset::results::write_estimates(&out, &rep.estimates)?;
+    let v = &pred.info.train.variant;
+    let sidecar = serde_json::json!({
+        "schema_version": 1,
+        "method": pred.info.method_name(),
+        "condition": condition,
+        "model": args.model.display().to_string(),
+        "model_config": pred.info.net,
+        "objects": pred.info.objects,
+        "dehaze": pred.info.dehaze,
+        "variant": {
+            "dehaze": pred.info.is_student() && !v.no_dehaze,
+            "attention": pred.info.in_dim == 10,
+            "distill": pred.info.is_student() && !v.no_distill,
+            "kp_loss": !v.no_kp_loss,
+            "teacher_init": pred.info.is_student() && !v.from_scratch,
+        },
+        "timing_ms": rep.mean,
+        "frames": rep.frames,
+        "frames_without_estimate": rep.empty,
+        "jobs": jobs,
+        "wall_s": rep.wall_s,
+        "frames_per_s": rep.frames as f64 / rep.wall_s.max(1e-9),
+        "seed": args.seed,
+    });
+    let side = ra6d::dataset::results::sidecar_path(&out);
+    ra6d::io::write_bytes_atomic(
+        &side,
+        (serde_json::to_string_pretty(&sidecar)? + "\n").as_bytes(),
+    )?;
+    let t = rep.mean;
+    ui.info(format!(
+        "{}: {} estimates for {} frames ({} without), {:.1} frames/s; per frame ms: read {:.1}, dehaze {:.1}, agp {:.1}, network {:.1}, voting {:.1}, fit {:.2}, total {:.1}",
+        out.display(),
+        rep.estimates.len(),
+        rep.frames,
+        rep.empty,
+        rep.frames as f64 / rep.wall_s.max(1e-9),
+        t.read, t.dehaze, t.agp, t.network, t.voting, t.fit, t.total
+    ));
+    println!("{}", out.display());
+    Ok(Status::Ok)
+}

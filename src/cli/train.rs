@@ -1,0 +1,191 @@
+//! `ra6d train`: the pose network's teacher and student.
+
+use super::{Status, Ui};
+use ra6d::dataset::Dataset;
+use ra6d::nn::config::{PoseNetConfig, Role, TrainConfig, Variant};
+use ra6d::nn::model::DehazeSpec;
+use ra6d::nn::train::{train, TrainOptions};
+use std::path::PathBuf;
+
+/// Train the FFB6D-style pose network on CPU (burn, Flex backend).
+///
+/// A teacher learns from clean 9-D clouds and clean RGB with FFB6D's loss (2·focal
+/// segmentation + L1 keypoint offsets + L1 centre offsets). A student learns from the
+/// AGP (10-D: + attention) and the restored RGB, starts from the teacher (its first point
+/// layer widened for the attention channel) and adds the distillation loss: 1 − cos
+/// between its point-encoder features and the frozen teacher's on the same pixels of the
+/// clean twin, over the --distill-top fraction of points with the highest attention,
+/// weighted by attention. The paper's "FFB6D trained on aerosol data" baseline is
+/// `--role student --no-attention --no-distill --no-dehaze --from-scratch`.
+///
+/// Writes MODEL_DIR/config.json, model.safetensors and train_log.csv after every epoch;
+/// --resume continues from them (Adam's moments restart). Losses go to stderr.
+#[derive(Debug, clap::Args)]
+#[command(long_about)]
+pub struct Args {
+    /// The dataset folder.
+    #[arg(long, default_value = ".")]
+    dataset: PathBuf,
+    /// The split to train on.
+    #[arg(long, default_value = "train")]
+    split: String,
+    /// What to train.
+    #[arg(long, value_enum)]
+    role: RoleArg,
+    /// Architecture preset (students take their teacher's).
+    #[arg(long, default_value = "cpu", value_parser = ["cpu", "paper", "tiny"])]
+    preset: String,
+    /// Objects (names or ids); default every object of the dataset.
+    #[arg(long, value_name = "LIST")]
+    objects: Option<String>,
+    /// The teacher model directory (students).
+    #[arg(long, value_name = "MODEL_DIR")]
+    teacher: Option<PathBuf>,
+    /// Dehazing of the aerosol frames (students): net (needs --dehaze-model), dcp or cap.
+    #[arg(long, default_value = "net", value_parser = ["net", "dcp", "cap"])]
+    dehaze: String,
+    /// The `ra6d train-dehaze` model directory for --dehaze net (it is copied into
+    /// MODEL_DIR/dehaze so that the pose model is self-contained).
+    #[arg(long, value_name = "DIR")]
+    dehaze_model: Option<PathBuf>,
+    /// Epochs.
+    #[arg(long, default_value_t = TrainConfig::default().epochs)]
+    epochs: usize,
+    /// Frames per step.
+    #[arg(long, default_value_t = TrainConfig::default().batch)]
+    batch: usize,
+    /// Peak learning rate (Adam; short warm-up, cosine decay).
+    #[arg(long, default_value_t = TrainConfig::default().lr)]
+    lr: f64,
+    /// Weight of the keypoint loss.
+    #[arg(long, default_value_t = TrainConfig::default().lambda_kp)]
+    lambda_kp: f64,
+    /// Weight of the distillation loss.
+    #[arg(long, default_value_t = TrainConfig::default().lambda_distill)]
+    lambda_distill: f64,
+    /// Fraction of points (highest attention) the distillation loss uses.
+    #[arg(long, default_value_t = TrainConfig::default().distill_top)]
+    distill_top: f64,
+    /// No distillation loss.
+    #[arg(long)]
+    no_distill: bool,
+    /// Distillation loss alone (the heads stay the teacher's).
+    #[arg(long)]
+    no_kp_loss: bool,
+    /// Raw aerosol RGB instead of the restored image.
+    #[arg(long)]
+    no_dehaze: bool,
+    /// 9-D points (no attention channel).
+    #[arg(long)]
+    no_attention: bool,
+    /// Do not start from the teacher's weights.
+    #[arg(long)]
+    from_scratch: bool,
+    /// No colour / blur augmentation.
+    #[arg(long)]
+    no_augment: bool,
+    /// Use at most this many frames (evenly spaced; 0: all).
+    #[arg(long, default_value_t = 0)]
+    max_frames: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Continue from the checkpoint in MODEL_DIR.
+    #[arg(long)]
+    resume: bool,
+    /// Output model directory.
+    #[arg(long, value_name = "MODEL_DIR")]
+    out: PathBuf,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum RoleArg {
+    Teacher,
+    Student,
+}
+
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(to)?;
+    for name in ["config.json", "model.safetensors"] {
+        let src = from.join(name);
+        let bytes = std::fs::read(&src).map_err(|e| anyhow::anyhow!("{}: {e}", src.display()))?;
+        ra6d::io::write_bytes_atomic(&to.join(name), &bytes)?;
+    }
+    Ok(())
+}
+
+pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
+    let ds = Dataset::open(&args.dataset)?;
+    let objects = match &args.objects {
+        Some(s) => ds.resolve_objects(s)?,
+        None => Vec::new(),
+    };
+    let role = match args.role {
+        RoleArg::Teacher => Role::Teacher,
+        RoleArg::Student => Role::Student,
+    };
+    let variant = Variant {
+        no_dehaze: args.no_dehaze,
+        no_distill: args.no_distill,
+        no_kp_loss: args.no_kp_loss,
+        no_attention: args.no_attention,
+        from_scratch: args.from_scratch,
+    };
+    if role == Role::Teacher && (variant != Variant::default() || args.teacher.is_some()) {
+        anyhow::bail!(
+            "--teacher and the variant flags (--no-…, --from-scratch) are for --role student"
+        );
+    }
+    let dehaze = if role == Role::Student && !(args.no_dehaze && args.no_attention) {
+        let model = if args.dehaze == "net" {
+            let src = args.dehaze_model.clone().ok_or_else(|| {
+                anyhow::anyhow!("--dehaze net needs --dehaze-model DIR (a `ra6d train-dehaze` model), or use --dehaze dcp")
+            })?;
+            // validate it loads, then copy it into the model directory
+            ra6d::attention::net::Dehazer::load(&src)?;
+            copy_dir(&src, &args.out.join("dehaze"))?;
+            Some(PathBuf::from("dehaze"))
+        } else {
+            None
+        };
+        Some(DehazeSpec {
+            method: args.dehaze.clone(),
+            model,
+        })
+    } else {
+        None
+    };
+    let net = PoseNetConfig::preset(&args.preset).expect("clap checked the preset");
+    let opts = TrainOptions {
+        net,
+        train: TrainConfig {
+            role,
+            variant,
+            epochs: args.epochs,
+            batch: args.batch,
+            lr: args.lr,
+            lambda_kp: args.lambda_kp,
+            lambda_distill: args.lambda_distill,
+            distill_top: args.distill_top,
+            seed: args.seed,
+            augment: !args.no_augment,
+        },
+        split: args.split.clone(),
+        objects,
+        teacher: args.teacher.clone(),
+        dehaze,
+        resume: args.resume,
+        max_frames: args.max_frames,
+        out: args.out.clone(),
+    };
+    let t0 = std::time::Instant::now();
+    let info = train(&ds, &opts, &|line| ui.info(line))?;
+    ui.info(format!(
+        "{}: {} epochs on {} in {:.0} s",
+        args.out.display(),
+        info.epochs_done,
+        info.data,
+        t0.elapsed().as_secs_f64()
+    ));
+    Ok(Status::Ok)
+}

@@ -1,0 +1,248 @@
+//! Architecture and training settings of the pose network (saved in the model directory).
+
+use serde::{Deserialize, Serialize};
+
+/// Architecture of the pose network. Two presets: [`PoseNetConfig::paper`] (FFB6D's
+/// ResNet34 / RandLA-Net widths at full resolution) and [`PoseNetConfig::cpu`] (narrow,
+/// quarter-resolution image, 2,048 points), which this machine trains and ships.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PoseNetConfig {
+    /// Preset name (`paper`, `cpu`, or `custom`).
+    pub preset: String,
+    /// Network image = frame × this scale (1 = full 640×480).
+    pub image_scale: f64,
+    /// Points per cloud (N).
+    pub points: usize,
+    /// Neighbours of every kNN (K).
+    pub knn: usize,
+    /// Sub-sampling ratio between point levels.
+    pub sub_ratio: usize,
+    /// Width of the first point layer (FFB6D's `fc0`, 8).
+    pub point_fc0: usize,
+    /// RandLA-Net `d_out` of the 4 encoder layers (each layer outputs 2·d_out).
+    pub point_widths: [usize; 4],
+    /// Channels of the RGB stem (stride 2 conv, then max-pool: stride 4).
+    pub rgb_stem: usize,
+    /// Channels of the 4 RGB encoder stages (the last one is the PSP context module).
+    pub rgb_widths: [usize; 4],
+    /// Basic blocks of the first three RGB stages (ResNet34: 3, 4, 6+3).
+    pub rgb_blocks: [usize; 3],
+    /// Channels of the 4 RGB decoder stages (strides 8, 4, 2, 1).
+    pub rgb_up_widths: [usize; 4],
+    /// Width of the head MLPs.
+    pub head_width: usize,
+    /// Keypoints per object (FFB6D: 8).
+    pub keypoints: usize,
+}
+
+/// Stride (relative to the network image) of the RGB encoder stages.
+pub const ENCODER_STRIDES: [usize; 4] = [4, 8, 8, 8];
+/// Stride of the RGB decoder stages.
+pub const DECODER_STRIDES: [usize; 4] = [8, 4, 2, 1];
+
+impl PoseNetConfig {
+    /// The FFB6D-sized network: full 480×640, N = 12,800, RandLA 32/64/128/256,
+    /// ResNet34-like RGB widths, PSP to 1024.
+    pub fn paper() -> Self {
+        PoseNetConfig {
+            preset: "paper".into(),
+            image_scale: 1.0,
+            points: 12_800,
+            knn: 16,
+            sub_ratio: 4,
+            point_fc0: 8,
+            point_widths: [32, 64, 128, 256],
+            rgb_stem: 64,
+            rgb_widths: [64, 128, 512, 1024],
+            rgb_blocks: [3, 4, 9],
+            rgb_up_widths: [256, 64, 64, 64],
+            head_width: 128,
+            keypoints: 8,
+        }
+    }
+
+    /// The CPU network: quarter-resolution image (160×120 from 640×480), N = 2,048,
+    /// RandLA 16/32/64/128, RGB 16/32/64 + PSP 96, one basic block per stage.
+    pub fn cpu() -> Self {
+        PoseNetConfig {
+            preset: "cpu".into(),
+            image_scale: 0.25,
+            points: 2048,
+            knn: 16,
+            sub_ratio: 4,
+            point_fc0: 8,
+            point_widths: [16, 32, 64, 128],
+            rgb_stem: 16,
+            rgb_widths: [16, 32, 64, 96],
+            rgb_blocks: [1, 1, 2],
+            rgb_up_widths: [64, 32, 32, 32],
+            head_width: 64,
+            keypoints: 8,
+        }
+    }
+
+    /// A very small network for tests.
+    pub fn tiny() -> Self {
+        PoseNetConfig {
+            preset: "tiny".into(),
+            image_scale: 0.125,
+            points: 256,
+            knn: 8,
+            sub_ratio: 4,
+            point_fc0: 4,
+            point_widths: [4, 8, 8, 8],
+            rgb_stem: 4,
+            rgb_widths: [4, 8, 8, 8],
+            rgb_blocks: [1, 1, 1],
+            rgb_up_widths: [8, 8, 4, 4],
+            head_width: 8,
+            keypoints: 8,
+        }
+    }
+
+    /// A preset by name.
+    pub fn preset(name: &str) -> Option<Self> {
+        match name {
+            "paper" => Some(Self::paper()),
+            "cpu" => Some(Self::cpu()),
+            "tiny" => Some(Self::tiny()),
+            _ => None,
+        }
+    }
+
+    /// Points at each of the 5 levels (N, N/r, N/r², N/r³, N/r⁴).
+    pub fn level_sizes(&self) -> [usize; 5] {
+        let mut n = [self.points; 5];
+        for l in 1..5 {
+            n[l] = (n[l - 1] / self.sub_ratio).max(1);
+        }
+        n
+    }
+
+    /// Checks the numbers make a network.
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.image_scale > 0.0 && self.image_scale <= 1.0) {
+            return Err(format!(
+                "image_scale: expected (0, 1], got {}",
+                self.image_scale
+            ));
+        }
+        if self.knn == 0 || self.sub_ratio < 2 {
+            return Err("knn must be ≥ 1 and sub_ratio ≥ 2".into());
+        }
+        let r4 = self.sub_ratio.pow(4);
+        if self.points < r4 || self.points % r4 != 0 {
+            return Err(format!(
+                "points: expected a multiple of sub_ratio⁴ = {r4}, got {}",
+                self.points
+            ));
+        }
+        if self.keypoints == 0 {
+            return Err("keypoints: expected at least 1".into());
+        }
+        let all = self
+            .point_widths
+            .iter()
+            .chain(&self.rgb_widths)
+            .chain(&self.rgb_up_widths)
+            .chain([&self.rgb_stem, &self.head_width, &self.point_fc0]);
+        if all.clone().any(|&w| w == 0) || self.point_widths.iter().any(|w| w % 2 != 0) {
+            return Err("widths must be positive (point widths even)".into());
+        }
+        Ok(())
+    }
+}
+
+/// Which network a training run makes, and from what.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    /// Clean 9-D clouds + clean RGB.
+    Teacher,
+    /// AGP (10-D) + restored RGB, distilled from a teacher.
+    Student,
+}
+
+/// Variant flags of a student (the paper's ablations).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct Variant {
+    /// Raw aerosol RGB instead of the restored image.
+    pub no_dehaze: bool,
+    /// No distillation loss.
+    pub no_distill: bool,
+    /// No keypoint loss (distillation alone; the heads stay the teacher's).
+    pub no_kp_loss: bool,
+    /// 9-D input (no attention channel).
+    pub no_attention: bool,
+    /// Not initialised from the teacher.
+    pub from_scratch: bool,
+}
+
+impl Variant {
+    /// The flags as a short label (`full` when none is set).
+    pub fn label(&self) -> String {
+        let mut v = Vec::new();
+        if self.no_dehaze {
+            v.push("no-dehaze");
+        }
+        if self.no_distill {
+            v.push("no-distill");
+        }
+        if self.no_kp_loss {
+            v.push("no-kp-loss");
+        }
+        if self.no_attention {
+            v.push("no-attention");
+        }
+        if self.from_scratch {
+            v.push("from-scratch");
+        }
+        if v.is_empty() {
+            "full".into()
+        } else {
+            v.join(",")
+        }
+    }
+}
+
+/// Training settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Teacher or student.
+    pub role: Role,
+    /// Variant flags (students).
+    pub variant: Variant,
+    /// Epochs.
+    pub epochs: usize,
+    /// Frames per step.
+    pub batch: usize,
+    /// Peak Adam learning rate (cosine decay to 1 % of it).
+    pub lr: f64,
+    /// Weight of the keypoint loss.
+    pub lambda_kp: f64,
+    /// Weight of the distillation loss.
+    pub lambda_distill: f64,
+    /// Fraction of points (highest attention) the distillation loss uses.
+    pub distill_top: f64,
+    /// Seed of the initialisation, point draws and augmentation.
+    pub seed: u64,
+    /// Colour jitter and blur on the training images.
+    pub augment: bool,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            role: Role::Teacher,
+            variant: Variant::default(),
+            epochs: 20,
+            batch: 4,
+            lr: 2e-3,
+            lambda_kp: 1.0,
+            lambda_distill: 1.0,
+            distill_top: 0.3,
+            seed: 0,
+            augment: true,
+        }
+    }
+}

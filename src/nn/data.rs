@@ -1,0 +1,454 @@
+//! Frames → network inputs: the point draw, the 9-/10-D point features, pixel grids,
+//! index pyramids, labels and offset targets, and batching into tensors.
+//!
+//! The network image is the frame box-downscaled by `1 / image_scale`; restored RGB and
+//! attention come from the dehazing method run on that image, so that training and
+//! inference see the same maps. Points are drawn among pixels with depth (in both
+//! conditions when both are given, so that the AGP and the clean cloud share pixels) and
+//! take their colour and attention from the network-resolution maps at their pixel.
+
+use super::config::{PoseNetConfig, DECODER_STRIDES, ENCODER_STRIDES};
+use super::net::{stride_size, NetInput};
+use super::pyramid::{PixelGrid, Pyramid};
+use crate::camera::Intrinsics;
+use crate::geometry::Pose;
+use crate::image::{DepthMap, FloatMap, ImageSize, RgbImage};
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use rand::{Rng, SeedableRng};
+
+/// ImageNet mean and standard deviation (RGB in [0, 1]).
+const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+const STD: [f32; 3] = [0.229, 0.224, 0.225];
+
+/// Fewer valid depth pixels than this: no cloud (FFB6D rejects such frames).
+pub const MIN_VALID_PIXELS: usize = 400;
+
+/// Objects a model knows: ids (class = index + 1; 0 is background), keypoints and
+/// centres in metres (model frame).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectSet {
+    /// Object ids.
+    pub ids: Vec<u32>,
+    /// Keypoints of each object (m).
+    pub keypoints: Vec<Vec<[f64; 3]>>,
+    /// Bbox centre of each object (m).
+    pub centres: Vec<[f64; 3]>,
+}
+
+impl ObjectSet {
+    /// Reads `models/keypoints.json` for `ids` (each needs `n_kp` keypoints).
+    pub fn load(ds: &crate::dataset::Dataset, ids: &[u32], n_kp: usize) -> crate::Result<Self> {
+        let path = ds.keypoints_path();
+        let all: std::collections::BTreeMap<u32, crate::synth::Keypoints> =
+            crate::dataset::bop::read_id_map(&path)?;
+        let mut keypoints = Vec::new();
+        let mut centres = Vec::new();
+        for id in ids {
+            let k = all.get(id).ok_or_else(|| {
+                crate::Error::invalid(&path, format!("\"{id}\""), "no keypoints for this object")
+            })?;
+            if k.keypoints.len() < n_kp {
+                return Err(crate::Error::invalid(
+                    &path,
+                    format!("\"{id}\".keypoints"),
+                    format!("expected {n_kp} keypoints, got {}", k.keypoints.len()),
+                ));
+            }
+            keypoints.push(
+                k.keypoints[..n_kp]
+                    .iter()
+                    .map(|p| p.map(|v| v / 1000.0))
+                    .collect(),
+            );
+            centres.push(k.center.map(|v| v / 1000.0));
+        }
+        Ok(ObjectSet {
+            ids: ids.to_vec(),
+            keypoints,
+            centres,
+        })
+    }
+
+    /// Class of an object id (1-based), if the model knows it.
+    pub fn class_of(&self, obj_id: u32) -> Option<usize> {
+        self.ids.iter().position(|&o| o == obj_id).map(|i| i + 1)
+    }
+}
+
+/// One condition of a frame at full resolution plus its network-resolution image.
+#[derive(Debug, Clone)]
+pub struct View {
+    /// Depth (full resolution).
+    pub depth: DepthMap,
+    /// Network-resolution RGB (restored, raw aerosol or clean).
+    pub image: RgbImage,
+    /// Network-resolution attention (students).
+    pub attention: Option<FloatMap>,
+}
+
+/// A frame ready to draw samples from.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// Scene id.
+    pub scene_id: u32,
+    /// Image id.
+    pub im_id: u32,
+    /// Intrinsics (full resolution).
+    pub k: Intrinsics,
+    /// Class of every full-resolution pixel (0 background).
+    pub labels: Vec<u8>,
+    /// GT poses by class (m).
+    pub poses: Vec<(usize, Pose)>,
+}
+
+/// A sample: what one frame gives the network.
+#[derive(Debug, Clone)]
+pub struct Sample {
+    /// Network image, normalised, `[3, H, W]`.
+    pub image: Vec<f32>,
+    /// Image size.
+    pub size: ImageSize,
+    /// Point features `[N, in_dim]`.
+    pub feats: Vec<f32>,
+    /// Point positions (m).
+    pub xyz: Vec<[f32; 3]>,
+    /// Attention of every point (0 without).
+    pub attention: Vec<f32>,
+    /// Full-resolution pixel of every point.
+    pub pixels: Vec<usize>,
+    /// Network-resolution pixel of every point.
+    pub choose: Vec<u32>,
+    /// Index pyramid.
+    pub pyramid: Pyramid,
+    /// Class of every point.
+    pub labels: Vec<u8>,
+}
+
+/// Targets of one sample.
+#[derive(Debug, Clone)]
+pub struct Targets {
+    /// Offsets point → keypoint `[N, 3·n_kp]` (0 on background).
+    pub kp: Vec<f32>,
+    /// Offsets point → centre `[N, 3]`.
+    pub ctr: Vec<f32>,
+}
+
+/// Box-downscales by `1 / scale` (an integer factor).
+pub fn network_image(img: &RgbImage, scale: f64) -> RgbImage {
+    let f = (1.0 / scale).round() as usize;
+    if f <= 1 {
+        img.clone()
+    } else {
+        crate::report::sheet::downscale(img, f)
+    }
+}
+
+/// The network image size of a frame size.
+pub fn network_size(size: ImageSize, scale: f64) -> ImageSize {
+    let f = (1.0 / scale).round().max(1.0) as usize;
+    ImageSize::new(size.width / f, size.height / f)
+}
+
+/// Colour jitter (per-channel gain, brightness, contrast) and an occasional 3×3 blur.
+pub fn augment(img: &RgbImage, rng: &mut impl Rng) -> RgbImage {
+    let gain: [f32; 3] = [0, 1, 2].map(|_| rng.random_range(0.85..1.15));
+    let bright: f32 = rng.random_range(-20.0..20.0);
+    let contrast: f32 = rng.random_range(0.8..1.2);
+    let blur = rng.random_bool(0.3);
+    let (w, h) = (img.width(), img.height());
+    let mut out = img.clone();
+    for v in 0..h {
+        for u in 0..w {
+            for (c, &g) in gain.iter().enumerate() {
+                let x = if blur {
+                    let mut s = 0.0;
+                    let mut n = 0.0;
+                    for dv in -1i64..=1 {
+                        for du in -1i64..=1 {
+                            let (uu, vv) = (u as i64 + du, v as i64 + dv);
+                            if uu >= 0 && vv >= 0 && (uu as usize) < w && (vv as usize) < h {
+                                s += f32::from(img.pixel(uu as usize, vv as usize)[c]);
+                                n += 1.0;
+                            }
+                        }
+                    }
+                    s / n
+                } else {
+                    f32::from(img.pixel(u, v)[c])
+                };
+                let y = ((x * g - 128.0) * contrast + 128.0 + bright).clamp(0.0, 255.0);
+                out.pixel_mut(u, v)[c] = y.round() as u8;
+            }
+        }
+    }
+    out
+}
+
+/// Positions of the pixels of a stride-`stride` feature map over a `net`-sized image:
+/// each pixel takes the depth at the centre of its footprint in the full frame.
+pub fn pixel_grid(depth: &DepthMap, k: &Intrinsics, net: ImageSize, stride: usize) -> PixelGrid {
+    let (gw, gh) = (
+        stride_size(net.width, stride),
+        stride_size(net.height, stride),
+    );
+    let full = depth.size();
+    let fx = full.width as f64 / net.width as f64;
+    let fy = full.height as f64 / net.height as f64;
+    let mut xyz = Vec::with_capacity(gw * gh);
+    for py in 0..gh {
+        for px in 0..gw {
+            let u = (((px as f64 + 0.5) * stride as f64) * fx - 0.5)
+                .round()
+                .clamp(0.0, (full.width - 1) as f64);
+            let v = (((py as f64 + 0.5) * stride as f64) * fy - 0.5)
+                .round()
+                .clamp(0.0, (full.height - 1) as f64);
+            match depth.mm(u as usize, v as usize) {
+                Some(z) if z > 0.0 => {
+                    let p = k.back_project(u, v, z / 1000.0);
+                    xyz.push([p.x as f32, p.y as f32, p.z as f32]);
+                }
+                _ => xyz.push([0.0; 3]),
+            }
+        }
+    }
+    PixelGrid {
+        width: gw,
+        height: gh,
+        xyz,
+    }
+}
+
+/// Draws `n` pixels among those with depth in `depth` (and in `other` when given):
+/// a seeded choice without replacement in shuffled order, wrap-padded when fewer are
+/// valid. `None` when fewer than [`MIN_VALID_PIXELS`] are.
+pub fn choose_pixels(
+    depth: &DepthMap,
+    other: Option<&DepthMap>,
+    n: usize,
+    rng: &mut impl Rng,
+) -> Option<Vec<usize>> {
+    let valid: Vec<usize> = (0..depth.size().area())
+        .filter(|&i| depth.raw.data()[i] > 0 && other.is_none_or(|o| o.raw.data()[i] > 0))
+        .collect();
+    if valid.len() < MIN_VALID_PIXELS.min(n) {
+        return None;
+    }
+    let mut chosen: Vec<usize> = if valid.len() <= n {
+        let mut all = valid.clone();
+        rand::seq::SliceRandom::shuffle(all.as_mut_slice(), rng);
+        all
+    } else {
+        rand::seq::index::sample(rng, valid.len(), n)
+            .into_iter()
+            .map(|j| valid[j])
+            .collect()
+    };
+    let m = chosen.len();
+    for i in m..n {
+        chosen.push(chosen[i % m]);
+    }
+    Some(chosen)
+}
+
+/// Builds a sample of `view` on the given pixels. `labels` is the full-resolution class
+/// map (empty at inference: all background).
+pub fn build_sample(
+    cfg: &PoseNetConfig,
+    view: &View,
+    k: &Intrinsics,
+    pixels: &[usize],
+    labels: &[u8],
+    with_attention: bool,
+) -> Sample {
+    let full = view.depth.size();
+    let net = view.image.size();
+    let normals = crate::agp::normals_at(&view.depth, k, pixels);
+    let in_dim = if with_attention { 10 } else { 9 };
+    let mut feats = Vec::with_capacity(pixels.len() * in_dim);
+    let mut xyz = Vec::with_capacity(pixels.len());
+    let mut attention = Vec::with_capacity(pixels.len());
+    let mut choose = Vec::with_capacity(pixels.len());
+    let mut point_labels = Vec::with_capacity(pixels.len());
+    for (&i, nrm) in pixels.iter().zip(&normals) {
+        let (u, v) = (i % full.width, i / full.width);
+        let z = view.depth.mm(u, v).unwrap_or(0.0) / 1000.0;
+        let p = k.back_project(u as f64, v as f64, z);
+        let pu = (u * net.width / full.width).min(net.width - 1);
+        let pv = (v * net.height / full.height).min(net.height - 1);
+        let c = view.image.pixel(pu, pv);
+        let a = view.attention.as_ref().map_or(0.0, |m| m.get(pu, pv));
+        let q = [p.x as f32, p.y as f32, p.z as f32];
+        feats.extend_from_slice(&q);
+        feats.extend(c.iter().map(|&x| f32::from(x) / 255.0));
+        feats.extend_from_slice(nrm);
+        if with_attention {
+            feats.push(a);
+        }
+        xyz.push(q);
+        attention.push(a);
+        choose.push((pv * net.width + pu) as u32);
+        point_labels.push(labels.get(i).copied().unwrap_or(0));
+    }
+    let grids: Vec<PixelGrid> = [1, 2, 4, 8]
+        .iter()
+        .map(|&s| pixel_grid(&view.depth, k, net, s))
+        .collect();
+    let g = |s: usize| grids[s.trailing_zeros() as usize].clone();
+    let enc = ENCODER_STRIDES.map(g);
+    let dec = DECODER_STRIDES.map(g);
+    let pyramid = Pyramid::build(&xyz, cfg.level_sizes(), cfg.knn, &enc, &dec);
+    let mut image = vec![0f32; 3 * net.area()];
+    for (j, px) in view.image.data().chunks_exact(3).enumerate() {
+        for c in 0..3 {
+            image[c * net.area() + j] = (f32::from(px[c]) / 255.0 - MEAN[c]) / STD[c];
+        }
+    }
+    Sample {
+        image,
+        size: net,
+        feats,
+        xyz,
+        attention,
+        pixels: pixels.to_vec(),
+        choose,
+        pyramid,
+        labels: point_labels,
+    }
+}
+
+/// Offset targets of a sample for the frame's GT poses.
+pub fn targets(sample: &Sample, frame: &Frame, objects: &ObjectSet) -> Targets {
+    let n_kp = objects.keypoints.first().map_or(0, |k| k.len());
+    let n = sample.xyz.len();
+    let mut kp = vec![0f32; n * 3 * n_kp];
+    let mut ctr = vec![0f32; n * 3];
+    let posed: Vec<(usize, Vec<[f64; 3]>, [f64; 3])> = frame
+        .poses
+        .iter()
+        .map(|(cls, pose)| {
+            let tr = |p: &[f64; 3]| {
+                let q = pose.r * nalgebra::Vector3::new(p[0], p[1], p[2]) + pose.t / 1000.0;
+                [q.x, q.y, q.z]
+            };
+            (
+                *cls,
+                objects.keypoints[cls - 1].iter().map(tr).collect(),
+                tr(&objects.centres[cls - 1]),
+            )
+        })
+        .collect();
+    for i in 0..n {
+        let l = sample.labels[i] as usize;
+        if l == 0 {
+            continue;
+        }
+        let Some((_, kps, c)) = posed.iter().find(|(cls, _, _)| *cls == l) else {
+            continue;
+        };
+        let p = sample.xyz[i];
+        for (j, q) in kps.iter().enumerate() {
+            for d in 0..3 {
+                kp[i * 3 * n_kp + 3 * j + d] = (q[d] - f64::from(p[d])) as f32;
+            }
+        }
+        for d in 0..3 {
+            ctr[i * 3 + d] = (c[d] - f64::from(p[d])) as f32;
+        }
+    }
+    Targets { kp, ctr }
+}
+
+fn relpos(xyz: &[[f32; 3]], neigh: &[u32], n: usize, k: usize, out: &mut Vec<f32>) {
+    for i in 0..n {
+        let c = xyz[i];
+        for &j in &neigh[i * k..(i + 1) * k] {
+            let q = xyz[j as usize];
+            let r = [c[0] - q[0], c[1] - q[1], c[2] - q[2]];
+            let d = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
+            out.extend_from_slice(&[d, r[0], r[1], r[2], c[0], c[1], c[2], q[0], q[1], q[2]]);
+        }
+    }
+}
+
+fn ints(v: Vec<i64>, dev: &Device) -> Tensor<1, Int> {
+    let n = v.len();
+    Tensor::from_data(TensorData::new(v, [n]), dev)
+}
+
+/// Stacks samples (same config and image size) into a batch on `dev`.
+pub fn batch(samples: &[&Sample], dev: &Device) -> NetInput {
+    let b = samples.len();
+    let s0 = samples[0];
+    let sizes = s0.pyramid.sizes;
+    let k = s0.pyramid.k;
+    let size = s0.size;
+    let in_dim = s0.feats.len() / s0.xyz.len();
+    let mut image = Vec::with_capacity(b * s0.image.len());
+    let mut feats = Vec::with_capacity(b * s0.feats.len());
+    for s in samples {
+        image.extend_from_slice(&s.image);
+        feats.extend_from_slice(&s.feats);
+    }
+    let offset = |get: &dyn Fn(&Sample) -> &[u32], stride: usize| -> Tensor<1, Int> {
+        let mut v = Vec::new();
+        for (bi, s) in samples.iter().enumerate() {
+            v.extend(get(s).iter().map(|&x| i64::from(x) + (bi * stride) as i64));
+        }
+        ints(v, dev)
+    };
+    let grid_len =
+        |stride: usize| stride_size(size.width, stride) * stride_size(size.height, stride);
+    let mut relpos_t = Vec::new();
+    let mut neigh = Vec::new();
+    let mut sub = Vec::new();
+    let mut interp = Vec::new();
+    for l in 0..4 {
+        let mut rp = Vec::with_capacity(b * sizes[l] * k * 10);
+        for s in samples {
+            relpos(&s.xyz, &s.pyramid.neigh[l], sizes[l], k, &mut rp);
+        }
+        relpos_t.push(Tensor::from_data(
+            TensorData::new(rp, [b * sizes[l] * k, 10]),
+            dev,
+        ));
+        neigh.push(offset(&|s| &s.pyramid.neigh[l], sizes[l]));
+        sub.push(offset(&|s| s.pyramid.sub(l), sizes[l]));
+        interp.push(offset(&|s| &s.pyramid.interp[l], sizes[l + 1]));
+    }
+    let mut enc_r2p = Vec::new();
+    let mut enc_p2r = Vec::new();
+    let mut dec_r2p = Vec::new();
+    let mut dec_p2r = Vec::new();
+    for i in 0..4 {
+        enc_r2p.push(offset(
+            &|s| &s.pyramid.enc_r2p[i],
+            grid_len(ENCODER_STRIDES[i]),
+        ));
+        enc_p2r.push(offset(&|s| &s.pyramid.enc_p2r[i], sizes[i + 1]));
+        dec_r2p.push(offset(
+            &|s| &s.pyramid.dec_r2p[i],
+            grid_len(DECODER_STRIDES[i]),
+        ));
+        dec_p2r.push(offset(&|s| &s.pyramid.dec_p2r[i], sizes[3 - i]));
+    }
+    NetInput {
+        rgb: Tensor::from_data(TensorData::new(image, [b, 3, size.height, size.width]), dev),
+        feats: Tensor::from_data(TensorData::new(feats, [b * sizes[0], in_dim]), dev),
+        relpos: relpos_t,
+        neigh,
+        sub,
+        interp,
+        enc_r2p,
+        enc_p2r,
+        dec_r2p,
+        dec_p2r,
+        choose: offset(&|s| &s.choose, size.area()),
+        batch: b,
+    }
+}
+
+/// A seeded RNG for (seed, epoch, frame).
+pub fn rng_for(seed: u64, epoch: u64, frame: u64) -> rand_chacha::ChaCha8Rng {
+    rand_chacha::ChaCha8Rng::seed_from_u64(crate::synth::noise::hash(seed, &[epoch, frame]))
+}

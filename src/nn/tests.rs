@@ -1,0 +1,383 @@
+//! Tests of the network, its inputs, losses, training and saving (tiny configs).
+
+use super::config::PoseNetConfig;
+use super::data::{self, Frame, ObjectSet, View};
+use super::net::{stride_size, PoseNet};
+use super::train::{distill_loss, distill_weights, kp_losses};
+use crate::camera::Intrinsics;
+use crate::geometry::Pose;
+use crate::image::{DepthMap, Image, ImageSize, RgbImage};
+use burn::module::Module;
+use burn::tensor::{Device, Tensor, TensorData};
+use nalgebra::{Matrix3, Vector3};
+
+/// A 160×120 frame: a table plane at 0.8 m and a 0.1 m box on it at the centre,
+/// class 1 on the box, with a textured colour.
+fn frame() -> (View, Frame, Intrinsics) {
+    let size = ImageSize::new(160, 120);
+    let k = Intrinsics::new(150.0, 150.0, 80.0, 60.0);
+    let mut depth = Image::<u16, 1>::new(size);
+    let mut rgb = RgbImage::new(size);
+    let mut labels = vec![0u8; size.area()];
+    for v in 0..120 {
+        for u in 0..160 {
+            let on_box = (60..100).contains(&u) && (40..80).contains(&v);
+            let z = if on_box { 700 } else { 800 + (v as u16) / 4 };
+            depth.set(u, v, z);
+            let c = if on_box {
+                [200, (u * 3 % 256) as u8, 40]
+            } else {
+                [((u + v) % 64) as u8 + 60, 90, 120]
+            };
+            rgb.pixel_mut(u, v).copy_from_slice(&c);
+            if on_box {
+                labels[v * 160 + u] = 1;
+            }
+        }
+    }
+    let cfg = PoseNetConfig::tiny();
+    let view = View {
+        depth: DepthMap::new(depth, 1.0),
+        image: data::network_image(&rgb, cfg.image_scale),
+        attention: Some(crate::image::FloatMap::filled(
+            data::network_size(size, cfg.image_scale),
+            0.5,
+        )),
+    };
+    let fr = Frame {
+        scene_id: 1,
+        im_id: 0,
+        k,
+        labels,
+        poses: vec![(
+            1,
+            Pose::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 700.0)),
+        )],
+    };
+    (view, fr, k)
+}
+
+fn objects() -> ObjectSet {
+    ObjectSet {
+        ids: vec![5],
+        keypoints: vec![(0..8)
+            .map(|i| [0.01 * i as f64, -0.02, 0.03 - 0.005 * i as f64])
+            .collect()],
+        centres: vec![[0.0, 0.0, 0.0]],
+    }
+}
+
+fn sample(seed: u64, attention: bool) -> (data::Sample, data::Targets) {
+    let cfg = PoseNetConfig::tiny();
+    let (view, fr, k) = frame();
+    let mut rng = data::rng_for(seed, 0, 0);
+    let px = data::choose_pixels(&view.depth, None, cfg.points, &mut rng).unwrap();
+    let s = data::build_sample(&cfg, &view, &k, &px, &fr.labels, attention);
+    let t = data::targets(&s, &fr, &objects());
+    (s, t)
+}
+
+#[test]
+fn every_block_has_the_expected_shape() {
+    let cfg = PoseNetConfig::tiny();
+    let dev = Device::flex();
+    dev.seed(1);
+    let (s, _) = sample(0, true);
+    let (s2, _) = sample(1, true);
+    assert_eq!(s.feats.len(), cfg.points * 10);
+    let net = PoseNet::new(&cfg, 10, 3, &dev);
+    let input = data::batch(&[&s, &s2], &dev);
+    let sizes = cfg.level_sizes();
+    assert_eq!(input.rgb.dims(), [2, 3, 15, 20]);
+    for l in 0..4 {
+        assert_eq!(input.relpos[l].dims(), [2 * sizes[l] * cfg.knn, 10]);
+        assert_eq!(input.neigh[l].dims(), [2 * sizes[l] * cfg.knn]);
+        assert_eq!(input.sub[l].dims(), [2 * sizes[l + 1] * cfg.knn]);
+        assert_eq!(input.interp[l].dims(), [2 * sizes[l]]);
+    }
+    let grid = |st: usize| stride_size(15, st) * stride_size(20, st);
+    assert_eq!(input.enc_p2r[0].dims(), [2 * grid(4)]);
+    assert_eq!(input.dec_p2r[3].dims(), [2 * 15 * 20]);
+    let out = net.forward(&input);
+    assert_eq!(out.seg.dims(), [2 * cfg.points, 3]);
+    assert_eq!(out.kp.dims(), [2 * cfg.points, 24]);
+    assert_eq!(out.ctr.dims(), [2 * cfg.points, 3]);
+    let w = cfg.point_widths;
+    for (l, f) in out.features.iter().enumerate() {
+        assert_eq!(f.dims(), [2 * sizes[l + 1], 2 * w[l]], "level {}", l + 1);
+    }
+    let v: Vec<f32> = out.seg.into_data().convert::<f32>().try_into_vec().unwrap();
+    assert!(v.iter().all(|x| x.is_finite()));
+}
+
+#[test]
+fn batching_offsets_indices_by_sample() {
+    let dev = Device::flex();
+    let (s, _) = sample(0, false);
+    let (s2, _) = sample(1, false);
+    let input = data::batch(&[&s, &s2], &dev);
+    let sizes = PoseNetConfig::tiny().level_sizes();
+    let v: Vec<i64> = input.interp[0]
+        .clone()
+        .into_data()
+        .convert::<i64>()
+        .try_into_vec()
+        .unwrap();
+    assert_eq!(
+        v[sizes[0]],
+        i64::from(s2.pyramid.interp[0][0]) + sizes[1] as i64
+    );
+    let c: Vec<i64> = input
+        .choose
+        .clone()
+        .into_data()
+        .convert::<i64>()
+        .try_into_vec()
+        .unwrap();
+    assert_eq!(c[sizes[0] + 3], i64::from(s2.choose[3]) + 300);
+}
+
+#[test]
+fn fusion_gather_picks_the_nearest_pixels() {
+    // a 4-pixel row at x = 0, .1, .2, .3 (z = 1); points at x = .04 and .28:
+    // the 2 nearest pixels of the first are 0 and 1, of the second 3 and 2.
+    use super::pyramid::{PixelGrid, Pyramid};
+    let g = PixelGrid {
+        width: 4,
+        height: 1,
+        xyz: (0..4).map(|i| [i as f32 * 0.1, 0.0, 1.0]).collect(),
+    };
+    let grids = [g.clone(), g.clone(), g.clone(), g.clone()];
+    let xyz = vec![
+        [0.04, 0.0, 1.0],
+        [0.28, 0.0, 1.0],
+        [0.5, 0.0, 1.0],
+        [0.6, 0.0, 1.0],
+    ];
+    let p = Pyramid::build(&xyz, [4, 2, 1, 1, 1], 2, &grids, &grids);
+    // decoder stage 3 pairs level 0 with the pixels
+    assert_eq!(&p.dec_r2p[3][0..2], &[0, 1]);
+    assert_eq!(&p.dec_r2p[3][2..4], &[3, 2]);
+    // the gather itself: pixel features = pixel index; max-pool over the neighbours
+    let dev = Device::flex();
+    let feats: Tensor<2> =
+        Tensor::from_data(TensorData::new(vec![0f32, 1.0, 2.0, 3.0], [4, 1]), &dev);
+    let idx: Vec<i64> = p.dec_r2p[3].iter().map(|&i| i64::from(i)).collect();
+    let idx = Tensor::from_data(TensorData::new(idx, [8]), &dev);
+    let pooled = super::net::gather_max(feats, idx, 2);
+    let v: Vec<f32> = pooled.into_data().convert::<f32>().try_into_vec().unwrap();
+    assert_eq!(&v[..2], &[1.0, 3.0]);
+    // point → pixel: every pixel takes its nearest point (x = 0.04 for pixels 0 and 1)
+    assert_eq!(p.dec_p2r[3], vec![0, 0, 1, 1]);
+}
+
+#[test]
+fn distillation_is_zero_for_equal_features_and_trains_only_the_student() {
+    use burn::optim::{AdamConfig, GradientsParams};
+    let cfg = PoseNetConfig::tiny();
+    let base = Device::flex();
+    base.seed(3);
+    let ad = base.clone().autodiff();
+    let (s, _) = sample(0, false);
+    let teacher = PoseNet::new(&cfg, 9, 2, &base);
+    let before: Vec<f32> = teacher_weights(&teacher);
+    // a student identical to the teacher gives the same features: loss 0
+    let dir = tempfile::tempdir().unwrap();
+    super::model::save(dir.path(), &info_for(&cfg, 9), &teacher).unwrap();
+    let (_, student) = super::model::load(dir.path(), &ad).unwrap();
+    let t_out = teacher.forward(&data::batch(&[&s], &base));
+    let s_out = student.valid().forward(&data::batch(&[&s], &base));
+    let n1 = cfg.level_sizes()[1];
+    let w = Tensor::<1>::from_data(TensorData::new(vec![1f32; n1], [n1]), &base);
+    let l0: f32 =
+        distill_loss(s_out.features[0].clone(), t_out.features[0].clone(), w).into_scalar();
+    assert!(l0.abs() < 1e-5, "loss of identical features = {l0}");
+    // in training mode (batch statistics) the features differ; the gradient reaches
+    // the student's parameters, and a step leaves the teacher untouched
+    let s_train = student.forward(&data::batch(&[&s], &ad));
+    let tf = Tensor::<2>::from_data(t_out.features[0].clone().into_data(), &ad);
+    let w = Tensor::<1>::from_data(TensorData::new(vec![1f32; n1], [n1]), &ad);
+    let loss = distill_loss(s_train.features[0].clone(), tf, w);
+    let grads = GradientsParams::from_grads(loss.backward(), &student);
+    assert!(!grads.is_empty());
+    let mut opt = AdamConfig::new().init();
+    let stepped = opt.step(1e-2, student.clone(), grads);
+    assert_ne!(teacher_weights(&stepped.valid()), before);
+    assert_eq!(teacher_weights(&teacher), before);
+}
+
+fn info_for(cfg: &PoseNetConfig, in_dim: usize) -> super::model::ModelInfo {
+    super::model::ModelInfo {
+        kind: super::model::KIND.into(),
+        net: cfg.clone(),
+        in_dim,
+        objects: vec![5],
+        dehaze: None,
+        train: Default::default(),
+        teacher: None,
+        data: "test".into(),
+        epochs_done: 0,
+        history: Vec::new(),
+        parameters: 0,
+    }
+}
+
+/// The network's (inference) keypoint output on a fixed sample: a fingerprint of its
+/// weights.
+fn teacher_weights(net: &PoseNet) -> Vec<f32> {
+    let (s, _) = sample(9, false);
+    let dev = Device::flex();
+    net.forward(&data::batch(&[&s], &dev))
+        .kp
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec()
+        .unwrap()
+}
+
+#[test]
+fn distill_weights_keep_the_top_fraction() {
+    let a = [0.1f32, 0.9, 0.5, 0.0, 0.7];
+    let w = distill_weights(&[&a], 5, 0.4);
+    assert_eq!(w.iter().filter(|&&x| x > 0.0).count(), 2);
+    assert!((w[1] - 0.901).abs() < 1e-6 && (w[4] - 0.701).abs() < 1e-6);
+}
+
+#[test]
+fn save_then_load_gives_identical_outputs() {
+    let cfg = PoseNetConfig::tiny();
+    let dev = Device::flex();
+    dev.seed(5);
+    let net = PoseNet::new(&cfg, 10, 2, &dev);
+    let dir = tempfile::tempdir().unwrap();
+    let info = info_for(&cfg, 10);
+    super::model::save(dir.path(), &info, &net).unwrap();
+    let (info2, net2) = super::model::load(dir.path(), &dev).unwrap();
+    assert_eq!(info2, info);
+    let (s, _) = sample(0, true);
+    let a: Vec<f32> = net
+        .forward(&data::batch(&[&s], &dev))
+        .kp
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec()
+        .unwrap();
+    let b: Vec<f32> = net2
+        .forward(&data::batch(&[&s], &dev))
+        .kp
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec()
+        .unwrap();
+    assert_eq!(a, b);
+    // a config whose widths differ from the weights is refused with the file named
+    let mut bad = info.clone();
+    bad.net.head_width = 16;
+    std::fs::write(
+        dir.path().join("config.json"),
+        serde_json::to_string(&bad).unwrap(),
+    )
+    .unwrap();
+    let e = super::model::load(dir.path(), &dev)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("model.safetensors") && e.contains("do not match"),
+        "{e}"
+    );
+    // no config at all
+    std::fs::remove_file(dir.path().join("config.json")).unwrap();
+    let e = super::model::load(dir.path(), &dev)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("config.json"), "{e}");
+}
+
+#[test]
+fn a_tiny_network_learns_a_fixed_batch() {
+    use burn::optim::{AdamConfig, GradientsParams};
+    let cfg = PoseNetConfig::tiny();
+    let base = Device::flex();
+    base.seed(7);
+    let ad = base.clone().autodiff();
+    let (s, t) = sample(0, true);
+    let (s2, t2) = sample(1, true);
+    assert!(s.labels.contains(&1) && s.labels.contains(&0));
+    let mut net = PoseNet::new(&cfg, 10, 2, &ad);
+    let mut opt = AdamConfig::new().init();
+    let labels: Vec<u8> = s.labels.iter().chain(&s2.labels).copied().collect();
+    let kp: Vec<f32> = t.kp.iter().chain(&t2.kp).copied().collect();
+    let ctr: Vec<f32> = t.ctr.iter().chain(&t2.ctr).copied().collect();
+    let mut losses = Vec::new();
+    for _ in 0..40 {
+        let out = net.forward(&data::batch(&[&s, &s2], &ad));
+        let l = kp_losses(&out, &labels, &kp, &ctr, 2, cfg.points, &ad);
+        let loss = l.seg * 2.0 + l.kp + l.ctr;
+        losses.push(loss.clone().into_scalar::<f32>());
+        let g = GradientsParams::from_grads(loss.backward(), &net);
+        net = opt.step(5e-3, net, g);
+    }
+    let first = losses[0];
+    let last = *losses.last().unwrap();
+    assert!(last < 0.5 * first, "loss {first} → {last}");
+}
+
+#[test]
+fn targets_point_from_each_object_point_to_its_keypoints() {
+    let (s, t) = sample(0, false);
+    let obj = objects();
+    let i = s.labels.iter().position(|&l| l == 1).unwrap();
+    // pose: identity rotation, t = 0.7 m along z
+    for j in 0..8 {
+        for d in 0..3 {
+            let kp = obj.keypoints[0][j][d] + if d == 2 { 0.7 } else { 0.0 };
+            let want = kp - f64::from(s.xyz[i][d]);
+            assert!((f64::from(t.kp[i * 24 + 3 * j + d]) - want).abs() < 1e-6);
+        }
+    }
+    let bg = s.labels.iter().position(|&l| l == 0).unwrap();
+    assert!(t.kp[bg * 24..bg * 24 + 24].iter().all(|&x| x == 0.0));
+}
+
+#[test]
+fn voting_on_exact_offsets_recovers_the_pose() {
+    use super::infer::vote;
+    use super::voting::MeanShiftConfig;
+    let cfg = PoseNetConfig::tiny();
+    let (view, mut fr, k) = frame();
+    let r = *nalgebra::Rotation3::from_euler_angles(0.4, -0.7, 1.9).matrix();
+    let t = Vector3::new(12.0, -30.0, 690.0);
+    fr.poses = vec![(1, Pose::new(r, t))];
+    let mut rng = data::rng_for(2, 0, 0);
+    let px = data::choose_pixels(&view.depth, None, cfg.points, &mut rng).unwrap();
+    let s = data::build_sample(&cfg, &view, &k, &px, &fr.labels, false);
+    let tg = data::targets(&s, &fr, &objects());
+    let label: Vec<usize> = s.labels.iter().map(|&l| usize::from(l)).collect();
+    let (dets, _, _) = vote(
+        &s.xyz,
+        &label,
+        &tg.kp,
+        &tg.ctr,
+        &objects(),
+        &MeanShiftConfig::default(),
+        10,
+    );
+    assert_eq!(dets.len(), 1);
+    let d = &dets[0];
+    assert_eq!(d.obj_id, 5);
+    // offsets are f32: the pose comes back to about a micrometre
+    assert!((d.pose.r - r).abs().max() < 1e-4, "R {}", d.pose.r);
+    assert!((d.pose.t - t).abs().max() < 1e-2, "t {}", d.pose.t);
+    // no points of the object: no estimate
+    let none = vec![0usize; label.len()];
+    let (d0, _, _) = vote(
+        &s.xyz,
+        &none,
+        &tg.kp,
+        &tg.ctr,
+        &objects(),
+        &MeanShiftConfig::default(),
+        10,
+    );
+    assert!(d0.is_empty());
+}

@@ -1,0 +1,628 @@
+//! `ra6d train`: teacher (clean 9-D clouds + clean RGB) and student (AGP + restored RGB,
+//! distilled from the frozen teacher) training on the Flex backend.
+//!
+//! Samples are drawn on a separate thread (point draw, normals, kNN pyramids) while the
+//! network steps, since Flex leaves part of the CPU idle. Every epoch draws new points
+//! with a seed from (seed, epoch, frame), so a run is deterministic for a seed on one
+//! thread. A checkpoint (weights, `config.json`, `train_log.csv`) is written after every
+//! epoch; `resume` continues from it (the weights and the schedule; Adam's moments start
+//! afresh).
+
+use super::config::{PoseNetConfig, Role, TrainConfig};
+use super::data::{self, Frame, ObjectSet, Sample, Targets, View};
+use super::infer::Dehaze;
+use super::model::{self, DehazeSpec, EpochLog, ModelInfo};
+use super::net::{NetOutput, PoseNet};
+use crate::dataset::{Condition, Dataset, FrameRef};
+use crate::error::{Error, Result};
+use crate::geometry::Pose;
+use burn::module::Module;
+use burn::tensor::activation::log_softmax;
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// What to train.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    /// Architecture (ignored for students, which take the teacher's).
+    pub net: PoseNetConfig,
+    /// Settings.
+    pub train: TrainConfig,
+    /// Split to train on.
+    pub split: String,
+    /// Objects (empty: every object with keypoints).
+    pub objects: Vec<u32>,
+    /// Teacher model directory (students).
+    pub teacher: Option<PathBuf>,
+    /// Dehazing of the aerosol frames (students); a relative model path is taken from
+    /// `out`, then from the working directory.
+    pub dehaze: Option<DehazeSpec>,
+    /// Continue from the checkpoint in `out`.
+    pub resume: bool,
+    /// Use at most this many frames (0: all).
+    pub max_frames: usize,
+    /// Model directory to write.
+    pub out: PathBuf,
+}
+
+/// A training frame with the views its role needs.
+struct TrainFrame {
+    frame: Frame,
+    clean: Option<View>,
+    aerosol: Option<View>,
+}
+
+/// Class map and GT poses by class of a frame.
+type Labels = (Vec<u8>, Vec<(usize, Pose)>);
+
+fn read_labels(
+    f: &FrameRef,
+    gt: &[crate::dataset::bop::GtEntry],
+    objects: &ObjectSet,
+    size: crate::image::ImageSize,
+) -> Result<Labels> {
+    let mut labels = vec![0u8; size.area()];
+    let mut poses = Vec::new();
+    for (k, e) in gt.iter().enumerate() {
+        let Some(cls) = objects.class_of(e.obj_id) else {
+            continue;
+        };
+        let path = f.scene.mask_visib_path(f.im_id, k);
+        let mask = crate::io::png::read_mask(&path)?;
+        if mask.size() != size {
+            return Err(Error::invalid(
+                &path,
+                "size",
+                format!("{} differs from the depth ({size})", mask.size()),
+            ));
+        }
+        for (l, &m) in labels.iter_mut().zip(mask.data()) {
+            if m > 0 {
+                *l = cls as u8;
+            }
+        }
+        poses.push((cls, e.pose()));
+    }
+    Ok((labels, poses))
+}
+
+/// Reads a frame's views at the network scale: clean (teachers, and students that
+/// distil) and aerosol (students; the raw image, no attention yet).
+pub(crate) fn load_views(
+    f: &FrameRef,
+    scale: f64,
+    want_clean: bool,
+    want_aerosol: bool,
+) -> Result<(Option<View>, Option<View>)> {
+    use crate::io::png;
+    let clean = if want_clean {
+        let depth = png::read_depth(
+            &f.scene.depth_path(Condition::Clean, f.im_id),
+            f.camera.depth_scale,
+        )?;
+        let rgb = png::read_rgb(&f.scene.rgb_path(Condition::Clean, f.im_id))?;
+        Some(View {
+            depth,
+            image: data::network_image(&rgb, scale),
+            attention: None,
+        })
+    } else {
+        None
+    };
+    let aer = match want_aerosol {
+        true => {
+            let dpath = f.scene.depth_path(Condition::Aerosol, f.im_id);
+            let rpath = f.scene.rgb_path(Condition::Aerosol, f.im_id);
+            if !dpath.exists() || !rpath.exists() {
+                return Err(Error::invalid(
+                    if dpath.exists() { &rpath } else { &dpath },
+                    "aerosol frame",
+                    "missing: this model takes aerosol frames (the scene has none)",
+                ));
+            }
+            let depth = png::read_depth(&dpath, f.camera.depth_scale)?;
+            let rgb = data::network_image(&png::read_rgb(&rpath)?, scale);
+            Some(View {
+                depth,
+                image: rgb,
+                attention: None,
+            })
+        }
+        false => None,
+    };
+    Ok((clean, aer))
+}
+
+fn load_frames(
+    ds: &Dataset,
+    frames: &[FrameRef],
+    objects: &ObjectSet,
+    scale: f64,
+    want_clean: bool,
+    want_aerosol: bool,
+    aerosol: Option<(&Dehaze, bool)>,
+) -> Result<Vec<TrainFrame>> {
+    use rayon::prelude::*;
+    let _ = ds;
+    let mut gts = std::collections::BTreeMap::new();
+    for f in frames {
+        if let std::collections::btree_map::Entry::Vacant(e) = gts.entry(f.scene.id) {
+            e.insert(crate::dataset::bop::read_scene_gt(&f.scene.gt_path())?);
+        }
+    }
+    frames
+        .par_iter()
+        .map(|f| {
+            let k = f.camera.intrinsics().map_err(|m| {
+                Error::invalid(f.scene.camera_path(), format!("\"{}\".cam_K", f.im_id), m)
+            })?;
+            let (clean, mut aer) = load_views(f, scale, want_clean, want_aerosol)?;
+            if let (Some(v), Some((dh, raw_rgb))) = (aer.as_mut(), aerosol) {
+                let d = dh.run(&v.image);
+                if !raw_rgb {
+                    v.image = d.restored;
+                }
+                v.attention = Some(d.attention);
+            }
+            let size = clean
+                .as_ref()
+                .or(aer.as_ref())
+                .map(|v| v.depth.size())
+                .unwrap_or(crate::image::ImageSize::new(0, 0));
+            let empty = Vec::new();
+            let gt = gts
+                .get(&f.scene.id)
+                .and_then(|g| g.get(&f.im_id))
+                .unwrap_or(&empty);
+            let (labels, poses) = read_labels(f, gt, objects, size)?;
+            Ok(TrainFrame {
+                frame: Frame {
+                    scene_id: f.scene.id,
+                    im_id: f.im_id,
+                    k,
+                    labels,
+                    poses,
+                },
+                clean,
+                aerosol: aer,
+            })
+        })
+        .collect()
+}
+
+/// One item of a batch: the sample the trained network sees, its targets, and (students
+/// that distil) the teacher's sample on the same pixels.
+struct Item {
+    sample: Sample,
+    targets: Targets,
+    teacher: Option<Sample>,
+}
+
+fn make_item(
+    tf: &TrainFrame,
+    cfg: &PoseNetConfig,
+    tc: &TrainConfig,
+    objects: &ObjectSet,
+    epoch: usize,
+    index: usize,
+    with_attention: bool,
+) -> Option<Item> {
+    let mut rng = data::rng_for(tc.seed, epoch as u64, index as u64);
+    let distil = tc.role == Role::Student && !tc.variant.no_distill;
+    let (view, other) = match tc.role {
+        Role::Teacher => (tf.clean.as_ref()?, None),
+        Role::Student => (
+            tf.aerosol.as_ref()?,
+            if distil { tf.clean.as_ref() } else { None },
+        ),
+    };
+    let pixels = data::choose_pixels(&view.depth, other.map(|o| &o.depth), cfg.points, &mut rng)?;
+    let mut v = view.clone();
+    if tc.augment {
+        v.image = data::augment(&v.image, &mut rng);
+    }
+    let sample = data::build_sample(
+        cfg,
+        &v,
+        &tf.frame.k,
+        &pixels,
+        &tf.frame.labels,
+        with_attention,
+    );
+    let targets = data::targets(&sample, &tf.frame, objects);
+    let teacher =
+        other.map(|o| data::build_sample(cfg, o, &tf.frame.k, &pixels, &tf.frame.labels, false));
+    Some(Item {
+        sample,
+        targets,
+        teacher,
+    })
+}
+
+/// Segmentation (focal, γ = 2), keypoint and centre offset losses (FFB6D's).
+pub struct KpLosses {
+    /// Focal loss.
+    pub seg: Tensor<1>,
+    /// Keypoint offsets (L1).
+    pub kp: Tensor<1>,
+    /// Centre offsets (L1).
+    pub ctr: Tensor<1>,
+}
+
+/// FFB6D's losses on a batch of `b` samples of `n` points.
+pub fn kp_losses(
+    out: &NetOutput,
+    labels: &[u8],
+    kp_targ: &[f32],
+    ctr_targ: &[f32],
+    b: usize,
+    n: usize,
+    dev: &Device,
+) -> KpLosses {
+    let rows = b * n;
+    let n_kp = kp_targ.len() / rows / 3;
+    let lab: Vec<i64> = labels.iter().map(|&l| i64::from(l)).collect();
+    let lab_t: Tensor<2, Int> = Tensor::from_data(TensorData::new(lab, [rows, 1]), dev);
+    let logp = log_softmax(out.seg.clone(), 1).gather(1, lab_t);
+    let pt = logp.clone().exp();
+    let seg = ((pt.neg() + 1.0).powi_scalar(2) * logp).neg().mean();
+    let w: Vec<f32> = labels.iter().map(|&l| f32::from(u8::from(l > 0))).collect();
+    let w_t: Tensor<2> = Tensor::from_data(TensorData::new(w, [rows, 1]), dev);
+    let count = w_t.clone().reshape([b, n]).sum_dim(1).reshape([b, 1]) + 1e-3;
+    let off = |pred: Tensor<2>, targ: &[f32], m: usize| -> Tensor<1> {
+        let t: Tensor<2> = Tensor::from_data(TensorData::new(targ.to_vec(), [rows, 3 * m]), dev);
+        let d = (pred - t).abs() * w_t.clone().expand([rows, 3 * m]);
+        let per = d
+            .reshape([b, n, m, 3])
+            .sum_dim(3)
+            .sum_dim(1)
+            .reshape([b, m]);
+        (per / count.clone().expand([b, m])).mean()
+    };
+    KpLosses {
+        seg,
+        kp: off(out.kp.clone(), kp_targ, n_kp),
+        ctr: off(out.ctr.clone(), ctr_targ, 1),
+    }
+}
+
+/// Weights of the distillation loss at one level: the `top` fraction of each sample's
+/// `n_l` points with the highest attention get their attention (+ 10⁻³) as weight, the
+/// others 0.
+pub fn distill_weights(attention: &[&[f32]], n_l: usize, top: f64) -> Vec<f32> {
+    let mut w = Vec::with_capacity(attention.len() * n_l);
+    for a in attention {
+        let a = &a[..n_l];
+        let keep = ((n_l as f64 * top).ceil() as usize).clamp(1, n_l);
+        let mut order: Vec<usize> = (0..n_l).collect();
+        order.sort_by(|&i, &j| a[j].total_cmp(&a[i]).then(i.cmp(&j)));
+        let mut ws = vec![0f32; n_l];
+        for &i in &order[..keep] {
+            ws[i] = a[i] + 1e-3;
+        }
+        w.extend(ws);
+    }
+    w
+}
+
+/// 1 − cos between student and teacher features, weighted: Σ w (1 − cos) / Σ w.
+pub fn distill_loss(student: Tensor<2>, teacher: Tensor<2>, w: Tensor<1>) -> Tensor<1> {
+    let [r, _] = student.dims();
+    let dot = (student.clone() * teacher.clone()).sum_dim(1).reshape([r]);
+    let ns = student.powi_scalar(2).sum_dim(1).reshape([r]).sqrt();
+    let nt = teacher.powi_scalar(2).sum_dim(1).reshape([r]).sqrt();
+    let cos = dot / (ns * nt + 1e-8);
+    let total = w.clone().sum() + 1e-8;
+    ((cos.neg() + 1.0) * w).sum() / total
+}
+
+fn widen(net: PoseNet, in_dim: usize) -> PoseNet {
+    net.widen_input(in_dim)
+}
+
+fn lr_at(tc: &TrainConfig, step: usize, total: usize) -> f64 {
+    let warm = (total / 50).max(1);
+    if step < warm {
+        return tc.lr * (step + 1) as f64 / warm as f64;
+    }
+    let t = (step - warm) as f64 / (total - warm).max(1) as f64;
+    let lo = tc.lr * 0.01;
+    lo + 0.5 * (tc.lr - lo) * (1.0 + (std::f64::consts::PI * t).cos())
+}
+
+/// Trains a model and writes its directory after every epoch. `log` receives one line
+/// per epoch (and start-up notes).
+pub fn train(ds: &Dataset, opts: &TrainOptions, log: &dyn Fn(&str)) -> Result<ModelInfo> {
+    use burn::optim::{AdamConfig, GradientsParams};
+    let tc = opts.train.clone();
+    if tc.epochs == 0
+        || tc.batch == 0
+        || tc.lr.is_nan()
+        || tc.lr <= 0.0
+        || !(tc.distill_top > 0.0 && tc.distill_top <= 1.0)
+    {
+        return Err(Error::Usage(
+            "--epochs and --batch must be positive, --lr > 0, --distill-top in (0, 1]".into(),
+        ));
+    }
+    let base = Device::flex();
+    base.seed(tc.seed);
+    let ad = base.clone().autodiff();
+    // teacher, architecture and objects
+    let (teacher_info, teacher_net) = match (tc.role, &opts.teacher) {
+        (Role::Student, Some(dir)) => {
+            let (i, n) = model::load(dir, &base)?;
+            if i.train.role != Role::Teacher {
+                return Err(Error::invalid(
+                    dir.join("config.json"),
+                    "train.role",
+                    "expected a teacher model (--teacher)",
+                ));
+            }
+            (Some(i), Some(n))
+        }
+        (Role::Student, None) if !(tc.variant.no_distill && tc.variant.from_scratch) => {
+            return Err(Error::Usage(
+                "--role student needs --teacher MODEL_DIR (or --no-distill --from-scratch)".into(),
+            ))
+        }
+        _ => (None, None),
+    };
+    let cfg = teacher_info
+        .as_ref()
+        .map_or(opts.net.clone(), |t| t.net.clone());
+    cfg.check().map_err(Error::Usage)?;
+    let objects_ids: Vec<u32> = if let Some(t) = &teacher_info {
+        if !opts.objects.is_empty() && opts.objects != t.objects {
+            return Err(Error::Usage(format!(
+                "--objects {:?} differ from the teacher's objects {:?}",
+                opts.objects, t.objects
+            )));
+        }
+        t.objects.clone()
+    } else if opts.objects.is_empty() {
+        let kp: std::collections::BTreeMap<u32, serde_json::Value> =
+            crate::dataset::bop::read_id_map(&ds.keypoints_path())?;
+        kp.keys().copied().collect()
+    } else {
+        opts.objects.clone()
+    };
+    let objects = ObjectSet::load(ds, &objects_ids, cfg.keypoints)?;
+    let with_attention = tc.role == Role::Student && !tc.variant.no_attention;
+    let in_dim = if with_attention { 10 } else { 9 };
+    let distil = tc.role == Role::Student && !tc.variant.no_distill;
+    if tc.variant.no_kp_loss && !distil {
+        return Err(Error::Usage(
+            "--no-kp-loss needs distillation (drop --no-distill)".into(),
+        ));
+    }
+    // dehazing
+    // raw RGB without attention needs no dehazing at all (the FFB6D-on-aerosol baseline)
+    let needs_dehaze = !(tc.variant.no_dehaze && tc.variant.no_attention);
+    let dehaze = match tc.role {
+        Role::Student if needs_dehaze => {
+            let spec = opts.dehaze.clone().ok_or_else(|| {
+                Error::Usage("a student needs a dehazing method (--dehaze)".into())
+            })?;
+            Some((Dehaze::from_spec(&spec, &opts.out)?, spec))
+        }
+        _ => None,
+    };
+    // frames
+    let mut frames = ds.frames(&opts.split, &objects_ids)?;
+    if opts.max_frames > 0 && frames.len() > opts.max_frames {
+        let step = frames.len() as f64 / opts.max_frames as f64;
+        frames = (0..opts.max_frames)
+            .map(|i| frames[(i as f64 * step) as usize].clone())
+            .collect();
+    }
+    if frames.is_empty() {
+        return Err(Error::Usage(format!(
+            "split {}: no frames of objects {objects_ids:?}",
+            opts.split
+        )));
+    }
+    log(&format!(
+        "loading {} frames of split {}",
+        frames.len(),
+        opts.split
+    ));
+    let t0 = std::time::Instant::now();
+    let set = load_frames(
+        ds,
+        &frames,
+        &objects,
+        cfg.image_scale,
+        tc.role == Role::Teacher || distil,
+        tc.role == Role::Student,
+        dehaze.as_ref().map(|(d, _)| (d, tc.variant.no_dehaze)),
+    )?;
+    log(&format!("loaded in {:.1} s", t0.elapsed().as_secs_f64()));
+    let set = Arc::new(set);
+    // network
+    let mut info = ModelInfo {
+        kind: model::KIND.into(),
+        net: cfg.clone(),
+        in_dim,
+        objects: objects_ids.clone(),
+        dehaze: dehaze.as_ref().map(|(_, s)| s.clone()),
+        train: tc.clone(),
+        teacher: opts.teacher.as_ref().map(|p| p.display().to_string()),
+        data: format!(
+            "{} split {}, {} frames",
+            ds.root.display(),
+            opts.split,
+            set.len()
+        ),
+        epochs_done: 0,
+        history: Vec::new(),
+        parameters: 0,
+    };
+    let mut net = if opts.resume && opts.out.join("config.json").exists() {
+        let (prev, n) = model::load(&opts.out, &ad)?;
+        if prev.net != cfg
+            || prev.objects != objects_ids
+            || prev.in_dim != in_dim
+            || prev.train.role != tc.role
+        {
+            return Err(Error::invalid(
+                opts.out.join("config.json"),
+                "net",
+                "--resume: the checkpoint is of another network, role or object set",
+            ));
+        }
+        info.epochs_done = prev.epochs_done;
+        info.history = prev.history;
+        log(&format!("resuming after epoch {}", info.epochs_done));
+        n
+    } else if let (Some(_), false) = (&teacher_info, tc.variant.from_scratch) {
+        let (_, n) = model::load(opts.teacher.as_ref().expect("teacher"), &ad)?;
+        widen(n, in_dim)
+    } else {
+        PoseNet::new(&cfg, in_dim, objects.ids.len() + 1, &ad)
+    };
+    info.parameters = net.num_params();
+    log(&format!(
+        "{} network, {} parameters, {} point channels, objects {:?}",
+        cfg.preset, info.parameters, in_dim, objects_ids
+    ));
+    let mut optim = AdamConfig::new().init();
+    let per_epoch = set.len().div_ceil(tc.batch);
+    let total = per_epoch * tc.epochs;
+    let n = cfg.points;
+    let sizes = cfg.level_sizes();
+    for epoch in info.epochs_done..tc.epochs {
+        let te = std::time::Instant::now();
+        // the epoch's order, then a producer thread drawing batches
+        let mut order: Vec<usize> = (0..set.len()).collect();
+        {
+            let mut rng = data::rng_for(tc.seed, epoch as u64, u64::MAX);
+            rand::seq::SliceRandom::shuffle(order.as_mut_slice(), &mut rng);
+        }
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<Item>>(2);
+        let prod = {
+            let set = Arc::clone(&set);
+            let cfg = cfg.clone();
+            let tc = tc.clone();
+            let objects = objects.clone();
+            std::thread::spawn(move || {
+                for chunk in order.chunks(tc.batch) {
+                    let items: Vec<Item> = chunk
+                        .iter()
+                        .filter_map(|&i| {
+                            make_item(&set[i], &cfg, &tc, &objects, epoch, i, with_attention)
+                        })
+                        .collect();
+                    if tx.send(items).is_err() {
+                        return;
+                    }
+                }
+            })
+        };
+        let mut sums = [0f64; 5];
+        let mut steps = 0usize;
+        for items in rx {
+            if items.is_empty() {
+                continue;
+            }
+            let b = items.len();
+            let samples: Vec<&Sample> = items.iter().map(|i| &i.sample).collect();
+            let input = data::batch(&samples, &ad);
+            let out = net.forward(&input);
+            let labels: Vec<u8> = items
+                .iter()
+                .flat_map(|i| i.sample.labels.iter().copied())
+                .collect();
+            let kp_t: Vec<f32> = items
+                .iter()
+                .flat_map(|i| i.targets.kp.iter().copied())
+                .collect();
+            let ctr_t: Vec<f32> = items
+                .iter()
+                .flat_map(|i| i.targets.ctr.iter().copied())
+                .collect();
+            let l = kp_losses(&out, &labels, &kp_t, &ctr_t, b, n, &ad);
+            let l_kp = l.seg.clone() * 2.0 + l.kp.clone() + l.ctr.clone();
+            let mut loss = if tc.variant.no_kp_loss {
+                l_kp.clone() * 0.0
+            } else {
+                l_kp.clone() * tc.lambda_kp
+            };
+            let mut l_d_val = 0.0;
+            if distil {
+                let tn = teacher_net.as_ref().expect("teacher loaded");
+                let ts: Vec<&Sample> = items
+                    .iter()
+                    .map(|i| i.teacher.as_ref().expect("teacher sample"))
+                    .collect();
+                let t_out = tn.forward(&data::batch(&ts, &base));
+                let att: Vec<&[f32]> = items
+                    .iter()
+                    .map(|i| i.sample.attention.as_slice())
+                    .collect();
+                let mut ld: Option<Tensor<1>> = None;
+                for (lvl, (sf, tf)) in out.features.iter().zip(t_out.features).enumerate() {
+                    let nl = sizes[lvl + 1];
+                    let w = distill_weights(&att, nl, tc.distill_top);
+                    let w_t = Tensor::<1>::from_data(TensorData::new(w, [b * nl]), &ad);
+                    let tf = Tensor::<2>::from_data(tf.into_data(), &ad);
+                    let term = distill_loss(sf.clone(), tf, w_t);
+                    ld = Some(match ld {
+                        Some(x) => x + term,
+                        None => term,
+                    });
+                }
+                let ld = ld.expect("4 levels") / 4.0;
+                l_d_val = f64::from(ld.clone().into_scalar::<f32>());
+                loss = loss + ld * tc.lambda_distill;
+            }
+            let vals = [
+                f64::from(loss.clone().into_scalar::<f32>()),
+                f64::from(l.seg.into_scalar::<f32>()),
+                f64::from(l.kp.into_scalar::<f32>()),
+                f64::from(l.ctr.into_scalar::<f32>()),
+                l_d_val,
+            ];
+            if !vals[0].is_finite() {
+                return Err(Error::Usage(format!(
+                    "epoch {}: the loss is not finite (lower --lr)",
+                    epoch + 1
+                )));
+            }
+            for (s, v) in sums.iter_mut().zip(vals) {
+                *s += v;
+            }
+            let grads = GradientsParams::from_grads(loss.backward(), &net);
+            let lr = lr_at(&tc, epoch * per_epoch + steps, total);
+            net = optim.step(lr, net, grads);
+            steps += 1;
+        }
+        let _ = prod.join();
+        let m = |i: usize| sums[i] / steps.max(1) as f64;
+        let entry = EpochLog {
+            epoch: epoch + 1,
+            loss: m(0),
+            seg: m(1),
+            kp: m(2),
+            ctr: m(3),
+            distill: m(4),
+            seconds: te.elapsed().as_secs_f64(),
+        };
+        log(&format!(
+            "epoch {:>3}/{}  loss {:.4}  seg {:.4}  kp {:.4}  ctr {:.4}  distill {:.4}  {:.0} s",
+            entry.epoch,
+            tc.epochs,
+            entry.loss,
+            entry.seg,
+            entry.kp,
+            entry.ctr,
+            entry.distill,
+            entry.seconds
+        ));
+        info.history.push(entry);
+        info.epochs_done = epoch + 1;
+        model::save(&opts.out, &info, &net.valid())?;
+    }
+    Ok(info)
+}
