@@ -4,6 +4,7 @@
 mod agp;
 mod correlate;
 mod dehaze;
+mod demo;
 mod eval;
 mod infer;
 mod inspect;
@@ -51,6 +52,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the whole pipeline on the shipped sample data (dehaze → AGP → infer → eval → table).
+    Demo(demo::Args),
     /// Check a dataset: frames, sizes, bit depths, intrinsics, poses, meshes, diameters.
     Validate(validate::Args),
     /// Score BOP results CSVs with ADD / ADD-S against the ground truth.
@@ -128,6 +131,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         verbose: cli.verbose,
     };
     match cli.command {
+        Command::Demo(a) => demo::run(a, ui),
         Command::Validate(a) => validate::run(a, ui),
         Command::Eval(a) => eval::run(a, ui),
         Command::Table(a) => table::run(a, ui),

@@ -528,8 +528,11 @@ impl PoseNet {
         let w = self.fc0.fc.weight.val();
         let [din, c] = w.dims();
         if in_dim > din {
-            let extra = Tensor::<2>::zeros([in_dim - din, c], &w.device());
-            self.fc0.fc.weight = Param::from_tensor(Tensor::cat(vec![w, extra], 0));
+            let dev = w.device();
+            let extra = Tensor::<2>::zeros([in_dim - din, c], &dev);
+            // a fresh leaf (the concatenation itself is not one on an autodiff device)
+            let wide = Tensor::<2>::from_data(Tensor::cat(vec![w, extra], 0).into_data(), &dev);
+            self.fc0.fc.weight = Param::from_tensor(wide);
         }
         self
     }

@@ -381,3 +381,33 @@ fn voting_on_exact_offsets_recovers_the_pose() {
     );
     assert!(d0.is_empty());
 }
+
+#[test]
+fn a_widened_teacher_trains_as_a_student_and_starts_equal() {
+    use burn::optim::{AdamConfig, GradientsParams};
+    let cfg = PoseNetConfig::tiny();
+    let base = Device::flex();
+    base.seed(11);
+    let ad = base.clone().autodiff();
+    let teacher = PoseNet::new(&cfg, 9, 2, &ad);
+    let (s9, _) = sample(0, false);
+    let (s10, _) = sample(0, true);
+    let want = teacher.valid().forward(&data::batch(&[&s9], &base)).kp;
+    let student = teacher.widen_input(10);
+    assert_eq!(student.in_dim(), 10);
+    let got = student.valid().forward(&data::batch(&[&s10], &base)).kp;
+    let (a, b): (Vec<f32>, Vec<f32>) = (
+        want.into_data().convert::<f32>().try_into_vec().unwrap(),
+        got.into_data().convert::<f32>().try_into_vec().unwrap(),
+    );
+    let diff = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0f32, f32::max);
+    assert!(diff < 1e-5, "widened network differs by {diff}");
+    let out = student.forward(&data::batch(&[&s10], &ad));
+    let g = GradientsParams::from_grads(out.kp.abs().mean().backward(), &student);
+    let mut opt = AdamConfig::new().init();
+    let _ = opt.step(1e-3, student, g);
+}

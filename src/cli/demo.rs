@@ -1,0 +1,219 @@
+//! `ra6d demo`: the whole pipeline on the shipped `sample_data/`.
+
+use super::{Status, Ui};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// Run the whole RA6D pipeline on the shipped sample data, writing only into --out:
+/// copy the test split, dehaze it (restored RGB + attention maps), build the AGP files,
+/// estimate poses with the shipped teacher (clean frames), RA6D student and FFB6D
+/// baseline (aerosol frames), score them (ADD(-S) < 0.1 d), draw the poses, and print
+/// the comparison and timing tables. Every step is an ordinary `ra6d` command, echoed on
+/// stderr so that it can be rerun by hand.
+#[derive(Debug, clap::Args)]
+#[command(long_about)]
+pub struct Args {
+    /// The sample data (a dataset with models/teacher, models/ra6d and, optionally,
+    /// models/ffb6d-aerosol).
+    #[arg(long, default_value = "sample_data")]
+    data: PathBuf,
+    /// Output folder (created; the sample data is never written to).
+    #[arg(long, default_value = "ra6d-demo")]
+    out: PathBuf,
+}
+
+fn copy_tree(from: &Path, to: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(to)?;
+    for e in std::fs::read_dir(from)? {
+        let e = e?;
+        let p = e.path();
+        let dest = to.join(e.file_name());
+        if e.file_type()?.is_dir() {
+            copy_tree(&p, &dest)?;
+        } else {
+            std::fs::copy(&p, &dest).map_err(|err| anyhow::anyhow!("{}: {err}", p.display()))?;
+        }
+    }
+    Ok(())
+}
+
+/// Runs `ra6d ARGS…` (this executable); returns its stdout.
+fn step(ui: &Ui, args: &[String]) -> anyhow::Result<String> {
+    ui.info(format!("$ ra6d {}", args.join(" ")));
+    let exe = std::env::current_exe()?;
+    let mut cmd = Command::new(exe);
+    cmd.args(args).arg("--quiet");
+    let out = cmd.output()?;
+    if !out.status.success() {
+        anyhow::bail!(
+            "`ra6d {}` failed: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+fn s(p: &Path) -> String {
+    p.display().to_string()
+}
+
+pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
+    let t0 = std::time::Instant::now();
+    let models = args.data.join("models");
+    for (name, need) in [("teacher", true), ("ra6d", true)] {
+        if need && !models.join(name).join("config.json").exists() {
+            anyhow::bail!(
+                "{}: missing (the shipped pose model; see sample_data/README.md)",
+                models.join(name).join("config.json").display()
+            );
+        }
+    }
+    if args.out.exists() {
+        let canon_out = std::fs::canonicalize(&args.out)?;
+        let canon_data = std::fs::canonicalize(&args.data)?;
+        if canon_out.starts_with(&canon_data) || canon_data.starts_with(&canon_out) {
+            anyhow::bail!("--out must lie outside --data ({})", args.data.display());
+        }
+    }
+    let data = args.out.join("data");
+    if data.exists() {
+        std::fs::remove_dir_all(&data)?;
+    }
+    // the dataset without the shipped models' weights and predictions
+    std::fs::create_dir_all(data.join("models"))?;
+    for e in std::fs::read_dir(&models)? {
+        let e = e?;
+        if e.file_type()?.is_file() {
+            std::fs::copy(e.path(), data.join("models").join(e.file_name()))?;
+        }
+    }
+    copy_tree(&args.data.join("test"), &data.join("test"))?;
+    ui.info(format!("copied {}/test into {}", s(&args.data), s(&data)));
+    let ra6d = models.join("ra6d");
+    let dehaze_model = ra6d.join("dehaze");
+    let mut steps_ms = Vec::new();
+    let mut timed = |ui: &Ui, name: &str, a: Vec<String>| -> anyhow::Result<String> {
+        let t = std::time::Instant::now();
+        let r = step(ui, &a)?;
+        steps_ms.push((name.to_string(), t.elapsed().as_secs_f64()));
+        Ok(r)
+    };
+    let ds = s(&data);
+    if dehaze_model.join("config.json").exists() {
+        timed(
+            &ui,
+            "dehaze",
+            vec![
+                "dehaze".into(),
+                "--dataset".into(),
+                ds.clone(),
+                "--method".into(),
+                "net".into(),
+                "--model".into(),
+                s(&dehaze_model),
+            ],
+        )?;
+    } else {
+        timed(
+            &ui,
+            "dehaze",
+            vec![
+                "dehaze".into(),
+                "--dataset".into(),
+                ds.clone(),
+                "--method".into(),
+                "dcp".into(),
+            ],
+        )?;
+    }
+    timed(
+        &ui,
+        "agp",
+        vec!["agp".into(), "--dataset".into(), ds.clone()],
+    )?;
+    let preds = args.out.join("predictions");
+    std::fs::create_dir_all(&preds)?;
+    let mut files = Vec::new();
+    for name in ["teacher", "ffb6d-aerosol", "ra6d"] {
+        let m = models.join(name);
+        if !m.join("config.json").exists() {
+            continue;
+        }
+        let out = preds.join(format!("{name}.csv"));
+        timed(
+            &ui,
+            &format!("infer {name}"),
+            vec![
+                "infer".into(),
+                "--dataset".into(),
+                ds.clone(),
+                "--model".into(),
+                s(&m),
+                "--out".into(),
+                s(&out),
+            ],
+        )?;
+        files.push(out);
+    }
+    let mut eval_args = vec![
+        "eval".to_string(),
+        "--dataset".into(),
+        ds.clone(),
+        "--format".into(),
+        "json".into(),
+    ];
+    for f in &files {
+        eval_args.push("--predictions".into());
+        eval_args.push(s(f));
+    }
+    let json = timed(&ui, "eval", eval_args)?;
+    let eval_path = args.out.join("eval.json");
+    ra6d::io::write_bytes_atomic(&eval_path, json.as_bytes())?;
+    let comparison = timed(
+        &ui,
+        "table",
+        vec![
+            "table".into(),
+            s(&eval_path),
+            "--kind".into(),
+            "comparison".into(),
+        ],
+    )?;
+    let timing = timed(
+        &ui,
+        "table",
+        vec![
+            "table".into(),
+            s(&eval_path),
+            "--kind".into(),
+            "timing".into(),
+        ],
+    )?;
+    timed(
+        &ui,
+        "render",
+        vec![
+            "render".into(),
+            "--dataset".into(),
+            ds.clone(),
+            "--predictions".into(),
+            s(&preds.join("ra6d.csv")),
+            "--out".into(),
+            s(&args.out.join("render")),
+        ],
+    )?;
+    let report = format!(
+        "# ra6d demo\n\nADD(-S) accuracy (%) at 0.1 × diameter on the sample test frames (one per object: \
+         a smoke test of the pipeline, not a benchmark — see docs/results.md):\n\n{comparison}\n\
+         Per-frame milliseconds:\n\n{timing}\n"
+    );
+    ra6d::io::write_bytes_atomic(&args.out.join("report.md"), report.as_bytes())?;
+    super::print_stdout(&report)?;
+    ui.info(format!(
+        "done in {:.1} s: {} (report.md, eval.json, predictions/, render/, data/ with restored images, attention maps and AGP files)",
+        t0.elapsed().as_secs_f64(),
+        s(&args.out)
+    ));
+    Ok(Status::Ok)
+}

@@ -1,0 +1,275 @@
+//! `ra6d train` and `ra6d infer` end to end on sample_data with the tiny preset, their
+//! determinism, and their bad inputs.
+
+use crate::util::{ra6d, s};
+use std::path::{Path, PathBuf};
+
+fn sample_data() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("sample_data")
+}
+
+/// A copy of sample_data (its models/ files, train and test splits) in a temp dir.
+fn data_copy() -> tempfile::TempDir {
+    let t = tempfile::tempdir().unwrap();
+    fn copy(from: &Path, to: &Path) {
+        std::fs::create_dir_all(to).unwrap();
+        for e in std::fs::read_dir(from).unwrap() {
+            let e = e.unwrap();
+            let dest = to.join(e.file_name());
+            if e.file_type().unwrap().is_dir() {
+                copy(&e.path(), &dest);
+            } else {
+                std::fs::copy(e.path(), dest).unwrap();
+            }
+        }
+    }
+    let src = sample_data();
+    for sub in ["train", "test"] {
+        copy(&src.join(sub), &t.path().join(sub));
+    }
+    std::fs::create_dir_all(t.path().join("models")).unwrap();
+    for e in std::fs::read_dir(src.join("models")).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_file() {
+            std::fs::copy(e.path(), t.path().join("models").join(e.file_name())).unwrap();
+        }
+    }
+    t
+}
+
+fn train_tiny(data: &Path, out: &Path, extra: &[&str]) -> crate::util::Out {
+    let mut a = vec![
+        "train",
+        "--dataset",
+        s(data),
+        "--preset",
+        "tiny",
+        "--batch",
+        "2",
+        "--out",
+        s(out),
+    ];
+    if !extra.contains(&"--epochs") {
+        a.extend_from_slice(&["--epochs", "2"]);
+    }
+    a.extend_from_slice(extra);
+    ra6d(&a)
+}
+
+#[test]
+fn teacher_and_student_train_infer_and_score() {
+    let d = data_copy();
+    let teacher = d.path().join("m/teacher");
+    let o = train_tiny(d.path(), &teacher, &["--role", "teacher"]);
+    o.expect_code(0);
+    assert!(o.stderr.contains("epoch   2/2"), "{}", o.stderr);
+    for f in ["config.json", "model.safetensors", "train_log.csv"] {
+        assert!(teacher.join(f).is_file(), "{f}");
+    }
+    let log = std::fs::read_to_string(teacher.join("train_log.csv")).unwrap();
+    assert_eq!(log.lines().count(), 3, "{log}");
+    let student = d.path().join("m/student");
+    train_tiny(
+        d.path(),
+        &student,
+        &[
+            "--role",
+            "student",
+            "--teacher",
+            s(&teacher),
+            "--dehaze",
+            "dcp",
+        ],
+    )
+    .expect_code(0);
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(student.join("config.json")).unwrap())
+            .unwrap();
+    assert_eq!(cfg["in_dim"], 10);
+    assert_eq!(cfg["dehaze"]["method"], "dcp");
+    assert!(cfg["history"][0]["distill"].as_f64().unwrap() > 0.0);
+    // infer on the test split: CSV + sidecar with the stages, then eval reads it
+    let out = d.path().join("p/student.csv");
+    let o = ra6d(&[
+        "infer",
+        "--dataset",
+        s(d.path()),
+        "--model",
+        s(&student),
+        "--out",
+        s(&out),
+        "--jobs",
+        "1",
+    ]);
+    o.expect_code(0);
+    assert_eq!(o.stdout.trim(), s(&out));
+    let side: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.path().join("p/student.csv.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(side["condition"], "aerosol");
+    assert_eq!(side["variant"]["attention"], true);
+    assert_eq!(side["frames"], 4);
+    for st in ["read", "dehaze", "agp", "network", "voting", "fit", "total"] {
+        assert!(side["timing_ms"][st].as_f64().unwrap() >= 0.0, "{st}");
+    }
+    assert!(side["timing_ms"]["total"].as_f64().unwrap() > 0.0);
+    ra6d(&["eval", "--dataset", s(d.path()), "--predictions", s(&out)]).expect_code(0);
+    // one scene; the default output path is <dataset>/predictions/<model name>.csv
+    let scene = d.path().join("test/000006");
+    let o = ra6d(&["infer", "--scene", s(&scene), "--model", s(&teacher)]);
+    o.expect_code(0);
+    assert!(d.path().join("predictions/teacher.csv").is_file());
+    let side: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.path().join("predictions/teacher.csv.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(side["condition"], "clean");
+    assert_eq!(side["frames"], 1);
+}
+
+#[test]
+fn training_is_deterministic_for_a_seed_on_one_thread() {
+    let d = data_copy();
+    let run = |name: &str| {
+        let out = d.path().join(name);
+        let o = ra6d_in_threads(&[
+            "train",
+            "--dataset",
+            s(d.path()),
+            "--preset",
+            "tiny",
+            "--epochs",
+            "2",
+            "--batch",
+            "2",
+            "--role",
+            "teacher",
+            "--seed",
+            "3",
+            "--out",
+            s(&out),
+        ]);
+        o.expect_code(0);
+        tensors(&std::fs::read(out.join("model.safetensors")).unwrap())
+    };
+    let (a, b) = (run("a"), run("b"));
+    assert!(a.len() > 100, "{} tensors", a.len());
+    for (name, bytes) in &a {
+        assert!(
+            b.get(name) == Some(bytes),
+            "tensor {name} differs between two runs"
+        );
+    }
+}
+
+/// The tensors of a safetensors file by name (the header's key order may vary).
+fn tensors(file: &[u8]) -> std::collections::BTreeMap<String, Vec<u8>> {
+    let n = u64::from_le_bytes(file[..8].try_into().unwrap()) as usize;
+    let head: serde_json::Value = serde_json::from_slice(&file[8..8 + n]).unwrap();
+    let data = &file[8 + n..];
+    head.as_object()
+        .unwrap()
+        .iter()
+        .filter(|(k, _)| *k != "__metadata__")
+        .map(|(k, v)| {
+            let o = &v["data_offsets"];
+            let (a, b) = (
+                o[0].as_u64().unwrap() as usize,
+                o[1].as_u64().unwrap() as usize,
+            );
+            (k.clone(), data[a..b].to_vec())
+        })
+        .collect()
+}
+
+fn ra6d_in_threads(args: &[&str]) -> crate::util::Out {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ra6d"))
+        .args(args)
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    crate::util::Out {
+        code: o.status.code().unwrap_or(-1),
+        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
+    }
+}
+
+#[test]
+fn bad_models_and_frames_exit_2_naming_the_file() {
+    let d = data_copy();
+    let ds = d.path();
+    // a model directory without config.json
+    let empty = ds.join("empty_model");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = ra6d(&["infer", "--dataset", s(ds), "--model", s(&empty)]);
+    o.expect_code(2);
+    assert!(o.stderr.contains("config.json"), "{}", o.stderr);
+    // a teacher for cat only
+    let cat = ds.join("cat_teacher");
+    train_tiny(ds, &cat, &["--role", "teacher", "--objects", "cat"]).expect_code(0);
+    let o = ra6d(&[
+        "infer",
+        "--dataset",
+        s(ds),
+        "--model",
+        s(&cat),
+        "--objects",
+        "glue",
+    ]);
+    o.expect_code(2);
+    assert!(
+        o.stderr.contains("config.json") && o.stderr.contains("trained for objects [6]"),
+        "{}",
+        o.stderr
+    );
+    // config.json whose widths do not match the weights
+    let bad = ds.join("bad_shapes");
+    std::fs::create_dir_all(&bad).unwrap();
+    std::fs::copy(cat.join("model.safetensors"), bad.join("model.safetensors")).unwrap();
+    let mut cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cat.join("config.json")).unwrap()).unwrap();
+    cfg["net"]["head_width"] = serde_json::json!(32);
+    std::fs::write(bad.join("config.json"), cfg.to_string()).unwrap();
+    let o = ra6d(&["infer", "--dataset", s(ds), "--model", s(&bad)]);
+    o.expect_code(2);
+    assert!(
+        o.stderr.contains("model.safetensors") && o.stderr.contains("do not match"),
+        "{}",
+        o.stderr
+    );
+    assert_eq!(o.stderr.lines().count(), 1, "{}", o.stderr);
+    // a student on a scene without aerosol frames
+    let student = ds.join("cat_student");
+    train_tiny(
+        ds,
+        &student,
+        &[
+            "--role",
+            "student",
+            "--teacher",
+            s(&cat),
+            "--dehaze",
+            "dcp",
+            "--epochs",
+            "1",
+        ],
+    )
+    .expect_code(0);
+    std::fs::remove_dir_all(ds.join("test/000006/aerosol")).unwrap();
+    let o = ra6d(&[
+        "infer",
+        "--scene",
+        s(&ds.join("test/000006")),
+        "--model",
+        s(&student),
+    ]);
+    o.expect_code(2);
+    assert!(o.stderr.contains("aerosol"), "{}", o.stderr);
+    assert!(!ds.join("predictions/cat_student.csv").exists());
+    // a student without a teacher
+    let o = train_tiny(ds, &ds.join("x"), &["--role", "student", "--dehaze", "dcp"]);
+    o.expect_code(2);
+    assert!(o.stderr.contains("--teacher"), "{}", o.stderr);
+}
