@@ -37,6 +37,9 @@ pub struct Args {
     /// Frames processed at once (default: the number of CPUs).
     #[arg(long)]
     jobs: Option<usize>,
+    /// Compute device of the network: cpu (Flex) or cuda (needs --features cuda).
+    #[arg(long, default_value = "cpu")]
+    device: String,
     /// Seed of the point draw.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -66,7 +69,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         (None, Some(d)) => (Dataset::open(d)?, None),
         (None, None) => anyhow::bail!("give --dataset DIR or --scene SCENE_DIR"),
     };
-    let pred = Predictor::load(&args.model, &ds)?;
+    let pred = Predictor::load(&args.model, &ds, &args.device)?;
     let objects = match &args.objects {
         Some(s) => {
             let o = ds.resolve_objects(s)?;

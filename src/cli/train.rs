@@ -90,6 +90,9 @@ pub struct Args {
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Compute device: cpu (Flex) or cuda (needs a build with --features cuda).
+    #[arg(long, default_value = "cpu")]
+    device: String,
     /// Continue from the checkpoint in MODEL_DIR.
     #[arg(long)]
     resume: bool,
@@ -177,6 +180,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         resume: args.resume,
         max_frames: args.max_frames,
         out: args.out.clone(),
+        device: args.device.clone(),
     };
     let t0 = std::time::Instant::now();
     let info = train(&ds, &opts, &|line| ui.info(line))?;

@@ -143,12 +143,9 @@ impl std::fmt::Debug for Predictor {
 
 impl Predictor {
     /// Loads `model_dir` and the keypoints of its objects from `ds`.
-    pub fn load(model_dir: &Path, ds: &Dataset) -> Result<Predictor> {
-        let dev = if std::env::var_os("RA6D_DEBUG_BN").is_some() {
-            Device::flex().autodiff()
-        } else {
-            Device::flex()
-        };
+    /// `device`: `cpu` or `cuda` (see [`super::device`]).
+    pub fn load(model_dir: &Path, ds: &Dataset, device: &str) -> Result<Predictor> {
+        let dev = super::device(device)?;
         let (info, net) = model::load(model_dir, &dev)?;
         let objects = model::objects(&info, ds)?;
         let dehaze = match &info.dehaze {
@@ -247,16 +244,6 @@ impl Predictor {
         t.network = tn.elapsed().as_secs_f64() * 1e3;
         let classes = self.objects.ids.len() + 1;
         let label = argmax_rows(&seg, classes);
-        if std::env::var_os("RA6D_DEBUG").is_some() {
-            let mut h = vec![0usize; classes];
-            for &l in &label {
-                h[l] += 1;
-            }
-            eprintln!(
-                "frame {} {}: predicted class histogram {h:?}",
-                f.scene.id, f.im_id
-            );
-        }
         let (dets, voting, fit) = vote(
             &sample.xyz,
             &label,

@@ -13,3 +13,20 @@ pub mod voting;
 
 #[cfg(test)]
 mod tests;
+
+/// The compute device by name: `cpu` (burn's Flex backend) or `cuda` (a GPU through
+/// burn's CUDA backend; needs the `cuda` cargo feature).
+pub fn device(name: &str) -> crate::Result<burn::tensor::Device> {
+    match name {
+        "cpu" => Ok(burn::tensor::Device::flex()),
+        #[cfg(feature = "cuda")]
+        "cuda" => Ok(burn::tensor::Device::cuda(0)),
+        #[cfg(not(feature = "cuda"))]
+        "cuda" => Err(crate::Error::Usage(
+            "--device cuda: this build has no CUDA support (build with --features cuda)".into(),
+        )),
+        other => Err(crate::Error::Usage(format!(
+            "--device: expected cpu or cuda, got \"{other}\""
+        ))),
+    }
+}

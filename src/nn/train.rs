@@ -44,6 +44,8 @@ pub struct TrainOptions {
     pub max_frames: usize,
     /// Model directory to write.
     pub out: PathBuf,
+    /// Compute device (`cpu` or `cuda`).
+    pub device: String,
 }
 
 /// A training frame with the views its role needs.
@@ -346,7 +348,7 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, log: &dyn Fn(&str)) -> Result<Mo
             "--epochs and --batch must be positive, --lr > 0, --distill-top in (0, 1]".into(),
         ));
     }
-    let base = Device::flex();
+    let base = super::device(&opts.device)?;
     base.seed(tc.seed);
     let ad = base.clone().autodiff();
     // teacher, architecture and objects
