@@ -41,8 +41,9 @@ pub const ENCODER_STRIDES: [usize; 4] = [4, 8, 8, 8];
 pub const DECODER_STRIDES: [usize; 4] = [8, 4, 2, 1];
 
 impl PoseNetConfig {
-    /// The FFB6D-sized network: full 480×640, N = 12,800, RandLA 32/64/128/256,
-    /// ResNet34-like RGB widths, PSP to 1024.
+    /// The FFB6D-sized network: full 480×640, N = 12,800, RandLA 32/64/128/256, a
+    /// ResNet34-deep RGB encoder (3, 4, 9 basic blocks of 64, 128, 384 channels, the
+    /// last stage dilated), PSP to 1024: 35.7 M parameters (FFB6D: 33.8 M).
     pub fn paper() -> Self {
         PoseNetConfig {
             preset: "paper".into(),
@@ -53,7 +54,7 @@ impl PoseNetConfig {
             point_fc0: 8,
             point_widths: [32, 64, 128, 256],
             rgb_stem: 64,
-            rgb_widths: [64, 128, 512, 1024],
+            rgb_widths: [64, 128, 384, 1024],
             rgb_blocks: [3, 4, 9],
             rgb_up_widths: [256, 64, 64, 64],
             head_width: 128,

@@ -67,6 +67,9 @@ pub struct ModelInfo {
     pub history: Vec<EpochLog>,
     /// Parameters.
     pub parameters: usize,
+    /// Whether the batch-norm statistics were re-estimated after the last epoch.
+    #[serde(default)]
+    pub precise_bn: bool,
 }
 
 impl ModelInfo {

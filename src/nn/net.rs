@@ -542,3 +542,60 @@ impl PoseNet {
 pub const fn encoder_stride(i: usize) -> usize {
     ENCODER_STRIDES[i]
 }
+
+/// Setting the momentum of every batch norm (for re-estimating the running statistics
+/// after training, see [`PoseNet::set_bn_momentum`]).
+trait BnMomentum {
+    fn set_momentum(&mut self, m: f64);
+}
+
+impl BnMomentum for BatchNorm {
+    fn set_momentum(&mut self, m: f64) {
+        self.momentum = m;
+    }
+}
+
+impl<T: BnMomentum> BnMomentum for Vec<T> {
+    fn set_momentum(&mut self, m: f64) {
+        for x in self {
+            x.set_momentum(m);
+        }
+    }
+}
+
+impl<T: BnMomentum> BnMomentum for Option<T> {
+    fn set_momentum(&mut self, m: f64) {
+        if let Some(x) = self {
+            x.set_momentum(m);
+        }
+    }
+}
+
+macro_rules! bn_fields {
+    ($t:ty: $($f:ident),+) => {
+        impl BnMomentum for $t {
+            fn set_momentum(&mut self, m: f64) {
+                $(self.$f.set_momentum(m);)+
+            }
+        }
+    };
+}
+
+bn_fields!(ConvBn: bn);
+bn_fields!(BasicBlock: c1, c2, down);
+bn_fields!(Psp: bottleneck);
+bn_fields!(Lin: bn);
+bn_fields!(AttPool: mlp);
+bn_fields!(ResBlock: mlp1, pos1, att1, pos2, att2, mlp2, shortcut);
+bn_fields!(Fuse: p2r_pre, p2r_fuse, r2p_pre, r2p_fuse);
+bn_fields!(Head: layers);
+bn_fields!(PoseNet: fc0, stem, rgb_stages, psp, rgb_up, pt_enc, pt_dec, fuse_enc, fuse_dec, seg, kp, ctr);
+
+impl PoseNet {
+    /// Sets the momentum of every batch norm: running = (1 − m)·running + m·batch. With
+    /// m = 1/(k + 1) on the k-th of a series of training-mode forward passes the running
+    /// statistics become the plain average over the series ("precise BN").
+    pub fn set_bn_momentum(&mut self, m: f64) {
+        BnMomentum::set_momentum(self, m);
+    }
+}

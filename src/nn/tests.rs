@@ -219,6 +219,7 @@ fn info_for(cfg: &PoseNetConfig, in_dim: usize) -> super::model::ModelInfo {
         epochs_done: 0,
         history: Vec::new(),
         parameters: 0,
+        precise_bn: false,
     }
 }
 
@@ -410,4 +411,13 @@ fn a_widened_teacher_trains_as_a_student_and_starts_equal() {
     let g = GradientsParams::from_grads(out.kp.abs().mean().backward(), &student);
     let mut opt = AdamConfig::new().init();
     let _ = opt.step(1e-3, student, g);
+}
+
+#[test]
+fn preset_parameter_counts() {
+    let dev = Device::flex();
+    let cpu = PoseNet::new(&PoseNetConfig::cpu(), 10, 5, &dev).num_params();
+    let paper = PoseNet::new(&PoseNetConfig::paper(), 10, 5, &dev).num_params();
+    eprintln!("parameters: cpu {cpu}, paper {paper}");
+    assert!(cpu < 2_000_000 && paper > 10 * cpu);
 }

@@ -460,6 +460,7 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, log: &dyn Fn(&str)) -> Result<Mo
         epochs_done: 0,
         history: Vec::new(),
         parameters: 0,
+        precise_bn: false,
     };
     let mut net = if opts.resume && opts.out.join("config.json").exists() {
         let (prev, n) = model::load(&opts.out, &ad)?;
@@ -476,6 +477,7 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, log: &dyn Fn(&str)) -> Result<Mo
         }
         info.epochs_done = prev.epochs_done;
         info.history = prev.history;
+        info.precise_bn = prev.precise_bn;
         log(&format!("resuming after epoch {}", info.epochs_done));
         n
     } else if let (Some(_), false) = (&teacher_info, tc.variant.from_scratch) {
@@ -626,5 +628,65 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, log: &dyn Fn(&str)) -> Result<Mo
         info.epochs_done = epoch + 1;
         model::save(&opts.out, &info, &net.valid())?;
     }
+    if info.epochs_done == tc.epochs && !info.precise_bn {
+        net = precise_bn(net, &set, &cfg, &tc, &objects, with_attention, &ad, log);
+        info.precise_bn = true;
+        model::save(&opts.out, &info, &net.valid())?;
+    }
     Ok(info)
+}
+
+/// Batches of the final re-estimation of the batch-norm statistics.
+pub const PRECISE_BN_BATCHES: usize = 32;
+
+/// Re-estimates every batch norm's running statistics as the plain average over
+/// [`PRECISE_BN_BATCHES`] training batches (forward passes only, the weights fixed): the
+/// exponential average of the last steps that training leaves behind is noisy, and it
+/// is what inference uses.
+#[allow(clippy::too_many_arguments)]
+fn precise_bn(
+    mut net: PoseNet,
+    set: &[TrainFrame],
+    cfg: &PoseNetConfig,
+    tc: &TrainConfig,
+    objects: &ObjectSet,
+    with_attention: bool,
+    ad: &Device,
+    log: &dyn Fn(&str),
+) -> PoseNet {
+    let t = std::time::Instant::now();
+    let momentum = net_momentum();
+    // the inputs inference sees: no augmentation
+    let tc = &TrainConfig {
+        augment: false,
+        ..tc.clone()
+    };
+    let mut k = 0usize;
+    let mut i = 0usize;
+    while k < PRECISE_BN_BATCHES && i < set.len() * 2 {
+        let items: Vec<Item> = (0..tc.batch)
+            .filter_map(|j| {
+                let f = (i + j) % set.len();
+                make_item(&set[f], cfg, tc, objects, usize::MAX - 1, f, with_attention)
+            })
+            .collect();
+        i += tc.batch;
+        if items.is_empty() {
+            continue;
+        }
+        net.set_bn_momentum(1.0 / (k + 1) as f64);
+        let samples: Vec<&Sample> = items.iter().map(|it| &it.sample).collect();
+        let _ = net.forward(&data::batch(&samples, ad));
+        k += 1;
+    }
+    net.set_bn_momentum(momentum);
+    log(&format!(
+        "batch-norm statistics re-estimated over {k} batches ({:.0} s)",
+        t.elapsed().as_secs_f64()
+    ));
+    net
+}
+
+fn net_momentum() -> f64 {
+    burn::nn::BatchNormConfig::new(1).momentum
 }

@@ -273,3 +273,52 @@ fn bad_models_and_frames_exit_2_naming_the_file() {
     o.expect_code(2);
     assert!(o.stderr.contains("--teacher"), "{}", o.stderr);
 }
+
+#[test]
+fn demo_runs_the_pipeline_without_writing_into_the_sample_data() {
+    let data = sample_data();
+    let before: Vec<(PathBuf, Vec<u8>)> = crate::util::files_below(&data)
+        .into_iter()
+        .map(|p| {
+            let b = std::fs::read(data.join(&p)).unwrap();
+            (p, b)
+        })
+        .collect();
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("demo");
+    let o = ra6d(&["demo", "--data", s(&data), "--out", s(&out)]);
+    o.expect_code(0);
+    // the comparison table (teacher on clean frames, the students on aerosol frames)
+    // and the timing table
+    for want in [
+        "| clean",
+        "| aerosol",
+        "teacher",
+        "ra6d",
+        "ffb6d-aerosol",
+        "network_ms",
+    ] {
+        assert!(o.stdout.contains(want), "{want} missing from\n{}", o.stdout);
+    }
+    for f in [
+        "report.md",
+        "eval.json",
+        "predictions/teacher.csv",
+        "predictions/ra6d.csv.json",
+        "predictions/ffb6d-aerosol.csv",
+        "data/test/000006/aerosol/attention/000000.exr",
+        "data/test/000006/aerosol/restored/000000.png",
+        "data/test/000006/agp/000000.ply",
+        "render/000006_000000.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let after: Vec<(PathBuf, Vec<u8>)> = crate::util::files_below(&data)
+        .into_iter()
+        .map(|p| {
+            let b = std::fs::read(data.join(&p)).unwrap();
+            (p, b)
+        })
+        .collect();
+    assert!(before == after, "ra6d demo changed sample_data/");
+}

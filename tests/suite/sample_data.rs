@@ -5,6 +5,16 @@
 use crate::util::{files_below, ra6d};
 use std::path::Path;
 
+/// The trained pose models shipped under `sample_data/models/` (made by `ra6d train`, see
+/// sample_data/README.md): not regenerated here.
+pub const TRAINED_MODELS: [&str; 3] = ["teacher", "ra6d", "ffb6d-aerosol"];
+
+fn is_trained_model(rel: &Path) -> bool {
+    TRAINED_MODELS
+        .iter()
+        .any(|m| rel.starts_with(Path::new("models").join(m)))
+}
+
 /// The arguments that made `sample_data/` (after `--out DIR`).
 pub const SAMPLE_SYNTH_ARGS: [&str; 2] = ["--frames", "1"];
 
@@ -19,12 +29,9 @@ fn write_sample(dir: &Path) {
 fn sample_data_regenerates_byte_identical() {
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("sample_data");
     if std::env::var_os("RA6D_WRITE_SAMPLE_DATA").is_some() {
-        for entry in std::fs::read_dir(&shipped).unwrap() {
-            let p = entry.unwrap().path();
-            if p.is_dir() {
-                std::fs::remove_dir_all(&p).unwrap();
-            } else if p.file_name().is_some_and(|n| n != "README.md") {
-                std::fs::remove_file(&p).unwrap();
+        for rel in files_below(&shipped) {
+            if rel != Path::new("README.md") && !is_trained_model(&rel) {
+                std::fs::remove_file(shipped.join(rel)).unwrap();
             }
         }
         write_sample(&shipped);
@@ -33,7 +40,7 @@ fn sample_data_regenerates_byte_identical() {
     write_sample(fresh.path());
     let generated = files_below(fresh.path());
     let mut on_disk = files_below(&shipped);
-    on_disk.retain(|p| p != Path::new("README.md"));
+    on_disk.retain(|p| p != Path::new("README.md") && !is_trained_model(p));
     assert_eq!(
         generated, on_disk,
         "sample_data/ holds other files than the generator writes"
