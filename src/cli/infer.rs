@@ -40,6 +40,9 @@ pub struct Args {
     /// Compute device of the network: cpu (Flex) or cuda (needs --features cuda).
     #[arg(long, default_value = "cpu")]
     device: String,
+    /// Points drawn per frame (default: the model's N; a multiple of 256).
+    #[arg(long)]
+    points: Option<usize>,
     /// Seed of the point draw.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -69,7 +72,10 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         (None, Some(d)) => (Dataset::open(d)?, None),
         (None, None) => anyhow::bail!("give --dataset DIR or --scene SCENE_DIR"),
     };
-    let pred = Predictor::load(&args.model, &ds, &args.device)?;
+    let mut pred = Predictor::load(&args.model, &ds, &args.device)?;
+    if let Some(n) = args.points {
+        pred.set_points(n)?;
+    }
     let objects = match &args.objects {
         Some(s) => {
             let o = ds.resolve_objects(s)?;
@@ -144,6 +150,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         "wall_s": rep.wall_s,
         "frames_per_s": rep.frames as f64 / rep.wall_s.max(1e-9),
         "seed": args.seed,
+        "points": args.points.unwrap_or(pred.info.net.points),
     });
     let side = ra6d::dataset::results::sidecar_path(&out);
     ra6d::io::write_bytes_atomic(

@@ -131,6 +131,8 @@ pub struct Predictor {
     pub mean_shift: MeanShiftConfig,
     /// Fewest points labelled as an object to vote for it.
     pub min_points: usize,
+    /// Points drawn per frame (the model's N unless changed with [`Predictor::set_points`]).
+    points: usize,
 }
 
 impl std::fmt::Debug for Predictor {
@@ -160,7 +162,23 @@ impl Predictor {
             dehaze,
             mean_shift: MeanShiftConfig::default(),
             min_points: 10,
+            points: 0,
         })
+        .map(|mut p| {
+            p.points = p.info.net.points;
+            p
+        })
+    }
+
+    /// Draws `n` points per frame instead of the model's N (a multiple of
+    /// sub_ratio⁴); the network is the same, its neighbourhoods denser.
+    pub fn set_points(&mut self, n: usize) -> Result<()> {
+        let mut c = self.info.net.clone();
+        c.points = n;
+        c.check()
+            .map_err(|m| Error::Usage(format!("--points: {m}")))?;
+        self.points = n;
+        Ok(())
     }
 
     /// An error unless the model knows every one of `wanted`.
@@ -221,19 +239,13 @@ impl Predictor {
         };
         let ta = Instant::now();
         let mut rng = data::rng_for(seed, u64::from(f.scene.id), u64::from(f.im_id));
-        let Some(pixels) = data::choose_pixels(&view.depth, None, self.info.net.points, &mut rng)
-        else {
+        let mut cfg = self.info.net.clone();
+        cfg.points = self.points;
+        let Some(pixels) = data::choose_pixels(&view.depth, None, cfg.points, &mut rng) else {
             t.total = t_all.elapsed().as_secs_f64() * 1e3;
             return Ok((Vec::new(), t));
         };
-        let sample = data::build_sample(
-            &self.info.net,
-            &view,
-            &k,
-            &pixels,
-            &[],
-            self.info.in_dim == 10,
-        );
+        let sample = data::build_sample(&cfg, &view, &k, &pixels, &[], self.info.in_dim == 10);
         t.agp = ta.elapsed().as_secs_f64() * 1e3;
         let tn = Instant::now();
         let input = data::batch(&[&sample], &self.dev);

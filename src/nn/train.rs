@@ -656,17 +656,18 @@ fn precise_bn(
 ) -> PoseNet {
     let t = std::time::Instant::now();
     let momentum = net_momentum();
-    // the inputs inference sees: no augmentation
-    let tc = &TrainConfig {
-        augment: false,
-        ..tc.clone()
-    };
+    // frames in a shuffled order, so that every object is in the average
+    let mut order: Vec<usize> = (0..set.len()).collect();
+    {
+        let mut rng = data::rng_for(tc.seed, u64::MAX - 1, u64::MAX);
+        rand::seq::SliceRandom::shuffle(order.as_mut_slice(), &mut rng);
+    }
     let mut k = 0usize;
     let mut i = 0usize;
-    while k < PRECISE_BN_BATCHES && i < set.len() * 2 {
+    while k < PRECISE_BN_BATCHES && i < order.len() * 2 {
         let items: Vec<Item> = (0..tc.batch)
             .filter_map(|j| {
-                let f = (i + j) % set.len();
+                let f = order[(i + j) % order.len()];
                 make_item(&set[f], cfg, tc, objects, usize::MAX - 1, f, with_attention)
             })
             .collect();
