@@ -183,7 +183,8 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         device: args.device.clone(),
     };
     let t0 = std::time::Instant::now();
-    let info = train(&ds, &opts, &|line| ui.info(line))?;
+    let bar = ui.progress();
+    let info = train(&ds, &opts, &|line| ui.info(line), &bar)?;
     ui.info(format!(
         "{}: {} epochs on {} in {:.0} s",
         args.out.display(),

@@ -334,8 +334,13 @@ fn lr_at(tc: &TrainConfig, step: usize, total: usize) -> f64 {
 }
 
 /// Trains a model and writes its directory after every epoch. `log` receives one line
-/// per epoch (and start-up notes).
-pub fn train(ds: &Dataset, opts: &TrainOptions, log: &dyn Fn(&str)) -> Result<ModelInfo> {
+/// per epoch (and start-up notes); `progress` counts the steps of each epoch.
+pub fn train(
+    ds: &Dataset,
+    opts: &TrainOptions,
+    log: &dyn Fn(&str),
+    progress: &dyn crate::progress::Progress,
+) -> Result<ModelInfo> {
     use burn::optim::{AdamConfig, GradientsParams};
     let tc = opts.train.clone();
     if tc.epochs == 0
@@ -526,6 +531,7 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, log: &dyn Fn(&str)) -> Result<Mo
         };
         let mut sums = [0f64; 5];
         let mut steps = 0usize;
+        progress.start(per_epoch as u64, &format!("epoch {}", epoch + 1));
         for items in rx {
             if items.is_empty() {
                 continue;
@@ -601,7 +607,9 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, log: &dyn Fn(&str)) -> Result<Mo
             let lr = lr_at(&tc, epoch * per_epoch + steps, total);
             net = optim.step(lr, net, grads);
             steps += 1;
+            progress.inc(1);
         }
+        progress.finish();
         let _ = prod.join();
         let m = |i: usize| sums[i] / steps.max(1) as f64;
         let entry = EpochLog {
