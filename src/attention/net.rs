@@ -277,7 +277,6 @@ pub fn train(
 ) -> crate::Result<ModelInfo> {
     use crate::dataset::Condition;
     use burn::optim::{AdamConfig, GradientsParams};
-    use burn::store::{ModuleSnapshot, SafetensorsStore};
     use rand::SeedableRng;
     if cfg.crop == 0
         || cfg.crop % 4 != 0
@@ -353,18 +352,8 @@ pub fn train(
         csv.push_str(&format!("{},{mean}\n", epoch + 1));
         log(epoch + 1, mean);
         // checkpoint: weights (written to a temp name, then renamed), config, log
-        let weights = out.join("model.safetensors");
-        let tmp = out.join(".model.safetensors.tmp");
         std::fs::create_dir_all(out).map_err(|e| crate::Error::io(out, e))?;
-        net.valid()
-            .save_into(&mut SafetensorsStore::from_file(&tmp).overwrite(true))
-            .map_err(|e| crate::Error::invalid(&weights, "weights", e.to_string()))?;
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::PermissionsExt;
-            let _ = std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o644));
-        }
-        std::fs::rename(&tmp, &weights).map_err(|e| crate::Error::io(&weights, e))?;
+        crate::io::write_safetensors_atomic(&out.join("model.safetensors"), &net.valid())?;
         let cfg_json =
             serde_json::to_string_pretty(&info).map_err(|source| crate::Error::Json {
                 path: out.join("config.json"),

@@ -92,19 +92,11 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     ui.info(format!("copied {}/test into {}", s(&args.data), s(&data)));
     let ra6d = models.join("ra6d");
     let dehaze_model = ra6d.join("dehaze");
-    let mut steps_ms = Vec::new();
-    let mut timed = |ui: &Ui, name: &str, a: Vec<String>| -> anyhow::Result<String> {
-        let t = std::time::Instant::now();
-        let r = step(ui, &a)?;
-        steps_ms.push((name.to_string(), t.elapsed().as_secs_f64()));
-        Ok(r)
-    };
     let ds = s(&data);
     if dehaze_model.join("config.json").exists() {
-        timed(
+        step(
             &ui,
-            "dehaze",
-            vec![
+            &[
                 "dehaze".into(),
                 "--dataset".into(),
                 ds.clone(),
@@ -115,10 +107,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             ],
         )?;
     } else {
-        timed(
+        step(
             &ui,
-            "dehaze",
-            vec![
+            &[
                 "dehaze".into(),
                 "--dataset".into(),
                 ds.clone(),
@@ -127,11 +118,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             ],
         )?;
     }
-    timed(
-        &ui,
-        "agp",
-        vec!["agp".into(), "--dataset".into(), ds.clone()],
-    )?;
+    step(&ui, &["agp".into(), "--dataset".into(), ds.clone()])?;
     let preds = args.out.join("predictions");
     std::fs::create_dir_all(&preds)?;
     let mut files = Vec::new();
@@ -141,10 +128,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             continue;
         }
         let out = preds.join(format!("{name}.csv"));
-        timed(
+        step(
             &ui,
-            &format!("infer {name}"),
-            vec![
+            &[
                 "infer".into(),
                 "--dataset".into(),
                 ds.clone(),
@@ -167,33 +153,30 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         eval_args.push("--predictions".into());
         eval_args.push(s(f));
     }
-    let json = timed(&ui, "eval", eval_args)?;
+    let json = step(&ui, &eval_args)?;
     let eval_path = args.out.join("eval.json");
     ra6d::io::write_bytes_atomic(&eval_path, json.as_bytes())?;
-    let comparison = timed(
+    let comparison = step(
         &ui,
-        "table",
-        vec![
+        &[
             "table".into(),
             s(&eval_path),
             "--kind".into(),
             "comparison".into(),
         ],
     )?;
-    let timing = timed(
+    let timing = step(
         &ui,
-        "table",
-        vec![
+        &[
             "table".into(),
             s(&eval_path),
             "--kind".into(),
             "timing".into(),
         ],
     )?;
-    timed(
+    step(
         &ui,
-        "render",
-        vec![
+        &[
             "render".into(),
             "--dataset".into(),
             ds.clone(),

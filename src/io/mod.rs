@@ -56,3 +56,27 @@ pub fn write_bytes_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 pub fn read_bytes(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| Error::io(path, e))
 }
+
+/// Writes a burn module's weights as safetensors to `path` atomically (a temporary file
+/// beside it, mode 0644, then a rename).
+pub fn write_safetensors_atomic<M: burn::store::ModuleSnapshot>(
+    path: &Path,
+    module: &M,
+) -> Result<()> {
+    use burn::store::SafetensorsStore;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp"));
+    module
+        .save_into(&mut SafetensorsStore::from_file(&tmp).overwrite(true))
+        .map_err(|e| Error::invalid(path, "weights", e.to_string()))?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let _ = std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o644));
+    }
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}

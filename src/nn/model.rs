@@ -187,18 +187,8 @@ pub fn load(dir: &Path, dev: &Device) -> Result<(ModelInfo, PoseNet)> {
 /// Writes the network (from its inference copy), `config.json` and `train_log.csv`
 /// atomically into `dir`.
 pub fn save(dir: &Path, info: &ModelInfo, net: &PoseNet) -> Result<()> {
-    use burn::store::{ModuleSnapshot, SafetensorsStore};
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let weights = dir.join("model.safetensors");
-    let tmp = dir.join(".model.safetensors.tmp");
-    net.save_into(&mut SafetensorsStore::from_file(&tmp).overwrite(true))
-        .map_err(|e| Error::invalid(&weights, "weights", e.to_string()))?;
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        let _ = std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o644));
-    }
-    std::fs::rename(&tmp, &weights).map_err(|e| Error::io(&weights, e))?;
+    crate::io::write_safetensors_atomic(&dir.join("model.safetensors"), net)?;
     let json = serde_json::to_string_pretty(info).map_err(|source| Error::Json {
         path: dir.join("config.json"),
         source,
