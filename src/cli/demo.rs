@@ -93,31 +93,18 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let ra6d = models.join("ra6d");
     let dehaze_model = ra6d.join("dehaze");
     let ds = s(&data);
+    let mut dehaze: Vec<String> = vec!["dehaze".into(), "--dataset".into(), ds.clone()];
     if dehaze_model.join("config.json").exists() {
-        step(
-            &ui,
-            &[
-                "dehaze".into(),
-                "--dataset".into(),
-                ds.clone(),
-                "--method".into(),
-                "net".into(),
-                "--model".into(),
-                s(&dehaze_model),
-            ],
-        )?;
+        dehaze.extend([
+            "--method".into(),
+            "net".into(),
+            "--model".into(),
+            s(&dehaze_model),
+        ]);
     } else {
-        step(
-            &ui,
-            &[
-                "dehaze".into(),
-                "--dataset".into(),
-                ds.clone(),
-                "--method".into(),
-                "dcp".into(),
-            ],
-        )?;
+        dehaze.extend(["--method".into(), "dcp".into()]);
     }
+    step(&ui, &dehaze)?;
     step(&ui, &["agp".into(), "--dataset".into(), ds.clone()])?;
     let preds = args.out.join("predictions");
     std::fs::create_dir_all(&preds)?;

@@ -294,10 +294,14 @@ pub fn build_sample(
         .iter()
         .map(|&s| pixel_grid(&view.depth, k, net, s))
         .collect();
-    let g = |s: usize| grids[s.trailing_zeros() as usize].clone();
-    let enc = ENCODER_STRIDES.map(g);
-    let dec = DECODER_STRIDES.map(g);
-    let pyramid = Pyramid::build(&xyz, cfg.level_sizes(), cfg.knn, &enc, &dec);
+    let g = |s: usize| &grids[s.trailing_zeros() as usize];
+    let pyramid = Pyramid::build(
+        &xyz,
+        cfg.level_sizes(),
+        cfg.knn,
+        ENCODER_STRIDES.map(g),
+        DECODER_STRIDES.map(g),
+    );
     let mut image = vec![0f32; 3 * net.area()];
     for (j, px) in view.image.data().chunks_exact(3).enumerate() {
         for c in 0..3 {

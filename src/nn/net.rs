@@ -7,7 +7,7 @@
 //! stacked); every gather is a `select` on rows with indices already offset by sample,
 //! so it back-propagates. RGB features are `[B, C, h, w]`.
 
-use super::config::{PoseNetConfig, DECODER_STRIDES, ENCODER_STRIDES};
+use super::config::{PoseNetConfig, DECODER_STRIDES};
 use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d};
@@ -511,11 +511,6 @@ impl PoseNet {
         }
     }
 
-    /// Number of scalar parameters.
-    pub fn parameters(&self) -> usize {
-        self.num_params()
-    }
-
     /// Point channels of the first layer.
     pub fn in_dim(&self) -> usize {
         self.fc0.fc.weight.dims()[0]
@@ -536,11 +531,6 @@ impl PoseNet {
         }
         self
     }
-}
-
-/// Check that encoder strides are what the pixel grids assume.
-pub const fn encoder_stride(i: usize) -> usize {
-    ENCODER_STRIDES[i]
 }
 
 /// Setting the momentum of every batch norm (for re-estimating the running statistics

@@ -85,8 +85,8 @@ impl Pyramid {
         xyz: &[[f32; 3]],
         sizes: [usize; 5],
         k: usize,
-        enc: &[PixelGrid; 4],
-        dec: &[PixelGrid; 4],
+        enc: [&PixelGrid; 4],
+        dec: [&PixelGrid; 4],
     ) -> Pyramid {
         use rayon::prelude::*;
         let trees: Vec<Tree> = (0..5)
@@ -187,8 +187,8 @@ mod tests {
         let order = [0usize, 5, 10, 15, 1, 2, 3, 4, 6, 7, 8, 9, 11, 12, 13, 14];
         let xyz: Vec<[f32; 3]> = order.iter().map(|&i| [i as f32 * 0.1, 0.0, 1.0]).collect();
         let g = grid(4, 1, 1.0); // pixels at x = 0, .1, .2, .3 (z = 1)
-        let grids = [g.clone(), g.clone(), g.clone(), g.clone()];
-        let p = Pyramid::build(&xyz, [16, 4, 1, 1, 1], 2, &grids, &grids);
+        let grids = [&g, &g, &g, &g];
+        let p = Pyramid::build(&xyz, [16, 4, 1, 1, 1], 2, grids, grids);
         // self-kNN of point 0 (x = 0): itself, then x = 0.1 (index 4 in the cloud)
         assert_eq!(&p.neigh[0][0..2], &[0, 4]);
         // point index 1 (x = 0.5): itself and x = 0.4 or 0.6 (cloud 7 or 8) — equal
@@ -218,8 +218,8 @@ mod tests {
     fn padding_when_fewer_points_than_k() {
         let xyz: Vec<[f32; 3]> = (0..4).map(|i| [i as f32, 0.0, 1.0]).collect();
         let g = grid(2, 1, 1.0);
-        let grids = [g.clone(), g.clone(), g.clone(), g.clone()];
-        let p = Pyramid::build(&xyz, [4, 1, 1, 1, 1], 8, &grids, &grids);
+        let grids = [&g, &g, &g, &g];
+        let p = Pyramid::build(&xyz, [4, 1, 1, 1, 1], 8, grids, grids);
         assert_eq!(p.neigh[0].len(), 4 * 8);
         assert_eq!(&p.neigh[0][..8], &[0, 1, 2, 3, 3, 3, 3, 3]);
         assert_eq!(p.enc_r2p[0].len(), 8);

@@ -147,14 +147,14 @@ fn fusion_gather_picks_the_nearest_pixels() {
         height: 1,
         xyz: (0..4).map(|i| [i as f32 * 0.1, 0.0, 1.0]).collect(),
     };
-    let grids = [g.clone(), g.clone(), g.clone(), g.clone()];
+    let grids = [&g, &g, &g, &g];
     let xyz = vec![
         [0.04, 0.0, 1.0],
         [0.28, 0.0, 1.0],
         [0.5, 0.0, 1.0],
         [0.6, 0.0, 1.0],
     ];
-    let p = Pyramid::build(&xyz, [4, 2, 1, 1, 1], 2, &grids, &grids);
+    let p = Pyramid::build(&xyz, [4, 2, 1, 1, 1], 2, grids, grids);
     // decoder stage 3 pairs level 0 with the pixels
     assert_eq!(&p.dec_r2p[3][0..2], &[0, 1]);
     assert_eq!(&p.dec_r2p[3][2..4], &[3, 2]);
@@ -180,7 +180,7 @@ fn distillation_is_zero_for_equal_features_and_trains_only_the_student() {
     let ad = base.clone().autodiff();
     let (s, _) = sample(0, false);
     let teacher = PoseNet::new(&cfg, 9, 2, &base);
-    let before: Vec<f32> = teacher_weights(&teacher);
+    let before: Vec<f32> = fingerprint(&teacher);
     // a student identical to the teacher gives the same features: loss 0
     let dir = tempfile::tempdir().unwrap();
     super::model::save(dir.path(), &info_for(&cfg, 9), &teacher).unwrap();
@@ -202,8 +202,8 @@ fn distillation_is_zero_for_equal_features_and_trains_only_the_student() {
     assert!(!grads.is_empty());
     let mut opt = AdamConfig::new().init();
     let stepped = opt.step(1e-2, student.clone(), grads);
-    assert_ne!(teacher_weights(&stepped.valid()), before);
-    assert_eq!(teacher_weights(&teacher), before);
+    assert_ne!(fingerprint(&stepped.valid()), before);
+    assert_eq!(fingerprint(&teacher), before);
 }
 
 fn info_for(cfg: &PoseNetConfig, in_dim: usize) -> super::model::ModelInfo {
@@ -225,7 +225,7 @@ fn info_for(cfg: &PoseNetConfig, in_dim: usize) -> super::model::ModelInfo {
 
 /// The network's (inference) keypoint output on a fixed sample: a fingerprint of its
 /// weights.
-fn teacher_weights(net: &PoseNet) -> Vec<f32> {
+fn fingerprint(net: &PoseNet) -> Vec<f32> {
     let (s, _) = sample(9, false);
     let dev = Device::flex();
     net.forward(&data::batch(&[&s], &dev))

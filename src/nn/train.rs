@@ -137,7 +137,6 @@ pub(crate) fn load_views(
 }
 
 fn load_frames(
-    ds: &Dataset,
     frames: &[FrameRef],
     objects: &ObjectSet,
     scale: f64,
@@ -146,7 +145,6 @@ fn load_frames(
     aerosol: Option<(&Dehaze, bool)>,
 ) -> Result<Vec<TrainFrame>> {
     use rayon::prelude::*;
-    let _ = ds;
     let mut gts = std::collections::BTreeMap::new();
     for f in frames {
         if let std::collections::btree_map::Entry::Vacant(e) = gts.entry(f.scene.id) {
@@ -319,10 +317,6 @@ pub fn distill_loss(student: Tensor<2>, teacher: Tensor<2>, w: Tensor<1>) -> Ten
     ((cos.neg() + 1.0) * w).sum() / total
 }
 
-fn widen(net: PoseNet, in_dim: usize) -> PoseNet {
-    net.widen_input(in_dim)
-}
-
 fn lr_at(tc: &TrainConfig, step: usize, total: usize) -> f64 {
     let warm = (total / 50).max(1);
     if step < warm {
@@ -437,7 +431,6 @@ pub fn train(
     ));
     let t0 = std::time::Instant::now();
     let set = load_frames(
-        ds,
         &frames,
         &objects,
         cfg.image_scale,
@@ -487,7 +480,7 @@ pub fn train(
         n
     } else if let (Some(_), false) = (&teacher_info, tc.variant.from_scratch) {
         let (_, n) = model::load(opts.teacher.as_ref().expect("teacher"), &ad)?;
-        widen(n, in_dim)
+        n.widen_input(in_dim)
     } else {
         PoseNet::new(&cfg, in_dim, objects.ids.len() + 1, &ad)
     };
