@@ -176,7 +176,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let report = format!(
         "# ra6d demo\n\nADD(-S) accuracy (%) at 0.1 × diameter on the sample test frames (one per object: \
          a smoke test of the pipeline, not a benchmark — see docs/results.md):\n\n{comparison}\n\
-         Per-frame milliseconds:\n\n{timing}\n"
+         Per-frame milliseconds (4 frames, two at a time, with the first call's warm-up; the benchmark is in docs/benchmarks.md):\n\n{timing}\n"
     );
     ra6d::io::write_bytes_atomic(&args.out.join("report.md"), report.as_bytes())?;
     super::print_stdout(&report)?;
