@@ -20,6 +20,7 @@ pub mod camera;
 pub mod correlate;
 pub mod dataset;
 pub mod error;
+pub mod fog;
 pub mod geometry;
 pub mod image;
 pub mod io;

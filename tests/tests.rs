@@ -9,6 +9,8 @@ mod util;
 mod bad_input;
 #[path = "suite/eval.rs"]
 mod eval;
+#[path = "suite/fog.rs"]
+mod fog;
 #[path = "suite/pose.rs"]
 mod pose;
 #[path = "suite/reliability.rs"]

@@ -185,6 +185,9 @@ pub struct TrainConfig {
     pub lr: f64,
     /// Seed of the initialisation and the crops.
     pub seed: u64,
+    /// Photometric and scale augmentation (absent in models of ra6d ≤ 0.1: none).
+    #[serde(default = "Augment::none")]
+    pub augment: Augment,
 }
 
 impl Default for TrainConfig {
@@ -196,6 +199,84 @@ impl Default for TrainConfig {
             crop: 128,
             lr: 1e-3,
             seed: 0,
+            augment: Augment::default(),
+        }
+    }
+}
+
+/// Augmentation of the training crops. The photometric part is one camera response
+/// applied to both halves of a pair (haze happens in the scene; the camera's exposure,
+/// white balance and tone curve after it), sensor noise only to the hazy input (the
+/// target stays clean); the scale part area-samples a crop from a region up to
+/// 1/`min_scale` times larger, so that the network sees haze at the resolution the pose
+/// pipeline dehazes at (1/4) as well as at full resolution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Augment {
+    /// Exposure gain range (log-uniform).
+    pub exposure: [f64; 2],
+    /// Tone-curve exponent range (x ↦ x^g, uniform).
+    pub gamma: [f64; 2],
+    /// Per-channel white-balance gain range (uniform, each channel apart).
+    pub white_balance: [f64; 2],
+    /// Largest standard deviation of the Gaussian sensor noise on the hazy input (in
+    /// [0, 1] units; drawn uniformly from [0, this] per crop).
+    pub noise: f64,
+    /// Smallest scale of a crop (1: crops at full resolution only), log-uniform.
+    pub min_scale: f64,
+    /// Mirror half of the crops left–right.
+    pub flip: bool,
+}
+
+impl Augment {
+    /// No augmentation (how models of ra6d ≤ 0.1 were trained).
+    pub fn none() -> Self {
+        Augment {
+            exposure: [1.0, 1.0],
+            gamma: [1.0, 1.0],
+            white_balance: [1.0, 1.0],
+            noise: 0.0,
+            min_scale: 1.0,
+            flip: false,
+        }
+    }
+
+    /// Checks the ranges; the error names the field.
+    pub fn check(&self) -> Result<(), String> {
+        for (n, [lo, hi]) in [
+            ("exposure", self.exposure),
+            ("gamma", self.gamma),
+            ("white_balance", self.white_balance),
+        ] {
+            if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
+                return Err(format!("{n}: expected 0 < lo ≤ hi, got [{lo}, {hi}]"));
+            }
+        }
+        if !(self.noise.is_finite() && (0.0..=0.5).contains(&self.noise)) {
+            return Err(format!(
+                "noise: expected a value in [0, 0.5], got {}",
+                self.noise
+            ));
+        }
+        if !(self.min_scale.is_finite() && self.min_scale > 0.0 && self.min_scale <= 1.0) {
+            return Err(format!(
+                "min_scale: expected a value in (0, 1], got {}",
+                self.min_scale
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Default for Augment {
+    fn default() -> Self {
+        Augment {
+            exposure: [0.6, 1.6],
+            gamma: [0.7, 1.45],
+            white_balance: [0.85, 1.15],
+            noise: 0.02,
+            min_scale: 0.25,
+            flip: true,
         }
     }
 }
@@ -227,37 +308,129 @@ struct Pair {
     target: Vec<u8>,
 }
 
+/// One camera response drawn for a crop: per-channel gain, then the tone exponent.
+struct Response {
+    gain: [f32; 3],
+    gamma: f32,
+    noise: f32,
+}
+
+impl Response {
+    fn draw(a: &Augment, rng: &mut impl rand::Rng) -> Response {
+        let u = |rng: &mut dyn rand::RngCore, r: [f64; 2]| -> f64 {
+            if r[1] > r[0] {
+                r[0] + (r[1] - r[0]) * rand::Rng::random::<f64>(rng)
+            } else {
+                r[0]
+            }
+        };
+        let e = u(rng, [a.exposure[0].ln(), a.exposure[1].ln()]).exp();
+        let gain = [0, 1, 2].map(|_| (e * u(rng, a.white_balance)) as f32);
+        Response {
+            gain,
+            gamma: u(rng, a.gamma) as f32,
+            noise: (a.noise * rng.random::<f64>()) as f32,
+        }
+    }
+
+    fn apply(&self, x: f32, c: usize) -> f32 {
+        let y = (x * self.gain[c]).clamp(0.0, 1.0);
+        if self.gamma == 1.0 {
+            y
+        } else {
+            y.powf(self.gamma)
+        }
+    }
+}
+
+/// A standard normal draw (Box–Muller).
+fn gauss(rng: &mut impl rand::Rng) -> f32 {
+    let u1: f64 = rng.random::<f64>().max(1e-12);
+    let u2: f64 = rng.random();
+    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
+}
+
+/// Area average of channel `ch` (of `nch`) of `img` over the source block of output
+/// pixel (u, v) of a `c`×`c` crop taken from the `side`×`side` region at (u0, v0).
+#[allow(clippy::too_many_arguments)]
+fn area_sample(
+    img: &[u8],
+    w: usize,
+    nch: usize,
+    ch: usize,
+    (u0, v0, side, c): (usize, usize, usize, usize),
+    u: usize,
+    v: usize,
+    flip: bool,
+) -> f32 {
+    let uu = if flip { c - 1 - u } else { u };
+    let (a0, a1) = (uu * side / c, ((uu + 1) * side / c).max(uu * side / c + 1));
+    let (b0, b1) = (v * side / c, ((v + 1) * side / c).max(v * side / c + 1));
+    let mut s = 0u32;
+    for y in b0..b1 {
+        for x in a0..a1 {
+            s += u32::from(img[((v0 + y) * w + u0 + x) * nch + ch]);
+        }
+    }
+    s as f32 / ((a1 - a0) * (b1 - b0)) as f32 / 255.0
+}
+
 fn crops(
-    pairs: &[Pair],
+    sources: &[Vec<Pair>],
     cfg: &TrainConfig,
     rng: &mut impl rand::Rng,
     dev: &Device,
 ) -> (Tensor<4>, Tensor<4>, Tensor<4>) {
     let (b, c) = (cfg.batch, cfg.crop);
+    let a = &cfg.augment;
     let (mut x, mut y, mut m) = (
         Vec::with_capacity(b * 3 * c * c),
         Vec::with_capacity(b * 3 * c * c),
         Vec::with_capacity(b * c * c),
     );
-    let mut xs = vec![0f32; 3 * c * c];
-    let mut ys = vec![0f32; 3 * c * c];
     for _ in 0..b {
+        // every source (dataset) equally often, then a pair of it
+        let pairs = &sources[rng.random_range(0..sources.len())];
         let p = &pairs[rng.random_range(0..pairs.len())];
-        let (u0, v0) = (rng.random_range(0..=p.w - c), rng.random_range(0..=p.h - c));
+        let max_side = p.w.min(p.h);
+        let scale = if a.min_scale < 1.0 {
+            let lo = a.min_scale.max(c as f64 / max_side as f64);
+            // log-uniform in [lo, 1]
+            (lo.ln() * (1.0 - rng.random::<f64>())).exp()
+        } else {
+            1.0
+        };
+        let side = ((c as f64 / scale).round() as usize).clamp(c, max_side);
+        let (u0, v0) = (
+            rng.random_range(0..=p.w - side),
+            rng.random_range(0..=p.h - side),
+        );
+        let flip = a.flip && rng.random::<bool>();
+        let r = Response::draw(a, rng);
+        let geo = (u0, v0, side, c);
         for ch in 0..3 {
             for v in 0..c {
                 for u in 0..c {
-                    let i = ((v0 + v) * p.w + u0 + u) * 3 + ch;
-                    xs[(ch * c + v) * c + u] = f32::from(p.hazy[i]) / 255.0;
-                    ys[(ch * c + v) * c + u] = f32::from(p.clean[i]) / 255.0;
+                    let h = area_sample(&p.hazy, p.w, 3, ch, geo, u, v, flip);
+                    let n = if r.noise > 0.0 {
+                        r.noise * gauss(rng)
+                    } else {
+                        0.0
+                    };
+                    x.push((r.apply(h, ch) + n).clamp(0.0, 1.0));
                 }
             }
         }
-        x.extend_from_slice(&xs);
-        y.extend_from_slice(&ys);
+        for ch in 0..3 {
+            for v in 0..c {
+                for u in 0..c {
+                    y.push(r.apply(area_sample(&p.clean, p.w, 3, ch, geo, u, v, flip), ch));
+                }
+            }
+        }
         for v in 0..c {
             for u in 0..c {
-                m.push(f32::from(p.target[(v0 + v) * p.w + u0 + u]) / 255.0);
+                m.push(area_sample(&p.target, p.w, 1, 0, geo, u, v, flip));
             }
         }
     }
@@ -265,39 +438,20 @@ fn crops(
     (t(x, 3), t(y, 3), t(m, 1))
 }
 
-/// Trains the network on the pairs of `split` and writes `out/{config.json,
-/// model.safetensors, train_log.csv}` after every epoch. `log` receives (epoch, mean loss).
-pub fn train(
-    ds: &crate::dataset::Dataset,
-    split: &str,
-    net_cfg: &NetConfig,
-    cfg: &TrainConfig,
-    out: &std::path::Path,
-    log: &dyn Fn(usize, f64),
-) -> crate::Result<ModelInfo> {
+/// The clean/aerosol pairs of one split of a dataset, at least `crop` px on each side.
+fn load_pairs(ds: &crate::dataset::Dataset, split: &str, crop: usize) -> crate::Result<Vec<Pair>> {
     use crate::dataset::Condition;
-    use burn::optim::{AdamConfig, GradientsParams};
-    use rand::SeedableRng;
-    if cfg.crop == 0
-        || cfg.crop % 4 != 0
-        || cfg.batch == 0
-        || cfg.epochs == 0
-        || cfg.steps_per_epoch == 0
-    {
-        return Err(crate::Error::Usage(
-            "--crop must be a positive multiple of 4; --batch, --epochs, --steps positive".into(),
-        ));
-    }
     let frames = ds.frames(split, &[])?;
     let mut pairs = Vec::new();
     for f in &frames {
-        let hazy = crate::io::png::read_rgb(&f.scene.rgb_path(Condition::Aerosol, f.im_id))?;
+        let hazy_path = f.scene.rgb_path(Condition::Aerosol, f.im_id);
         let clean_path = f.scene.rgb_path(Condition::Clean, f.im_id);
-        if !clean_path.exists() {
+        if !clean_path.exists() || !hazy_path.exists() {
             continue;
         }
+        let hazy = crate::io::png::read_rgb(&hazy_path)?;
         let clean = crate::io::png::read_rgb(&clean_path)?;
-        if clean.size() != hazy.size() || hazy.width() < cfg.crop || hazy.height() < cfg.crop {
+        if clean.size() != hazy.size() || hazy.width() < crop || hazy.height() < crop {
             continue;
         }
         let target = super::target(&clean, &hazy)
@@ -314,10 +468,53 @@ pub fn train(
         });
     }
     if pairs.is_empty() {
-        return Err(crate::Error::Usage(format!(
-            "split {split}: no clean/aerosol pairs at least {0}×{0} to train on",
-            cfg.crop
-        )));
+        return Err(crate::Error::invalid(
+            ds.root.join(split),
+            "pairs",
+            format!("no clean/aerosol pairs at least {crop}×{crop} to train on"),
+        ));
+    }
+    Ok(pairs)
+}
+
+/// Trains the network on the pairs of every (dataset, split) in `sources` (each source
+/// drawn equally often) and writes `out/{config.json, model.safetensors, train_log.csv}`
+/// after every epoch. `log` receives (epoch, mean loss).
+pub fn train(
+    sources: &[(&crate::dataset::Dataset, &str)],
+    net_cfg: &NetConfig,
+    cfg: &TrainConfig,
+    out: &std::path::Path,
+    log: &dyn Fn(usize, f64),
+) -> crate::Result<ModelInfo> {
+    use burn::optim::{AdamConfig, GradientsParams};
+    use rand::SeedableRng;
+    if cfg.crop == 0
+        || cfg.crop % 4 != 0
+        || cfg.batch == 0
+        || cfg.epochs == 0
+        || cfg.steps_per_epoch == 0
+    {
+        return Err(crate::Error::Usage(
+            "--crop must be a positive multiple of 4; --batch, --epochs, --steps positive".into(),
+        ));
+    }
+    cfg.augment
+        .check()
+        .map_err(|m| crate::Error::Usage(format!("augmentation {m}")))?;
+    if sources.is_empty() {
+        return Err(crate::Error::Usage("--dataset: no dataset given".into()));
+    }
+    let mut data = Vec::new();
+    let mut described = Vec::new();
+    for (ds, split) in sources {
+        let pairs = load_pairs(ds, split, cfg.crop)?;
+        described.push(format!(
+            "{} split {split}, {} pairs",
+            ds.root.display(),
+            pairs.len()
+        ));
+        data.push(pairs);
     }
     let base = Device::flex();
     base.seed(cfg.seed);
@@ -330,7 +527,7 @@ pub fn train(
         kind: "ra6d-dehaze-net".into(),
         net: net_cfg.clone(),
         train: cfg.clone(),
-        data: format!("{} split {split}, {} pairs", ds.root.display(), pairs.len()),
+        data: described.join("; "),
         epochs_done: 0,
         losses: Vec::new(),
     };
@@ -338,7 +535,7 @@ pub fn train(
     for epoch in 0..cfg.epochs {
         let mut total = 0.0;
         for _ in 0..cfg.steps_per_epoch {
-            let (x, y, m) = crops(&pairs, cfg, &mut rng, &dev);
+            let (x, y, m) = crops(&data, cfg, &mut rng, &dev);
             let o = net.forward(x);
             let loss = loss_fn.forward(o.restored, y).mean()
                 + loss_fn.forward(o.attention, m).mean() * 0.3;

@@ -6,6 +6,7 @@ mod correlate;
 mod dehaze;
 mod demo;
 mod eval;
+mod fog;
 mod infer;
 mod inspect;
 mod progress;
@@ -64,6 +65,8 @@ enum Command {
     Inspect(inspect::Args),
     /// Generate a paired clean/aerosol RGB-D benchmark with exact ground truth.
     Synth(synth::Args),
+    /// Put synthetic steam on a real (plain BOP) dataset, writing the paired layout.
+    Fog(fog::Args),
     /// Draw a contact sheet of frames (clean vs aerosol RGB, depth, optical depth).
     Sheet(sheet::Args),
     /// Restored images and attention maps (network, DCP, CAP or the pair target).
@@ -137,6 +140,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         Command::Table(a) => table::run(a, ui),
         Command::Inspect(a) => inspect::run(a, ui),
         Command::Synth(a) => synth::run(a, ui),
+        Command::Fog(a) => fog::run(a, ui),
         Command::Sheet(a) => sheet::run(a, ui),
         Command::Dehaze(a) => dehaze::run(a, ui),
         Command::Train(a) => train::run(a, ui),

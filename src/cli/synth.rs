@@ -3,6 +3,7 @@
 use super::{Status, Ui};
 use ra6d::image::ImageSize;
 use ra6d::synth::aerosol::AerosolParams;
+use ra6d::synth::appearance::AppearanceRanges;
 use ra6d::synth::{self, SynthConfig, UserMesh};
 use std::path::PathBuf;
 
@@ -14,7 +15,8 @@ use std::path::PathBuf;
 /// rendered in clear air and in steam: a non-uniform plume field, optical depth by ray
 /// marching, I = J·t + A·(1 − t) with forward-scatter blur and sensor noise, and an
 /// active-stereo depth sensor with dropout, extra noise and medium returns rising with τ
-/// (worse on metal). Resumable: complete frames are kept. Same arguments → same bytes.
+/// (worse on metal). Lighting, colour cast, albedo, exposure, gamma and camera gain are
+/// drawn per frame (`--appearance-params`, `--fixed-appearance`). Resumable: complete frames are kept. Same arguments → same bytes.
 #[derive(Debug, clap::Args)]
 #[command(long_about)]
 pub struct Args {
@@ -42,6 +44,14 @@ pub struct Args {
     /// JSON file of aerosol parameters (any subset of aerosol_params.json's fields).
     #[arg(long, value_name = "FILE")]
     params: Option<PathBuf>,
+    /// JSON file of appearance ranges (any subset of appearance_params.json's fields:
+    /// light, colour cast, albedo, exposure, gamma, gain).
+    #[arg(long, value_name = "FILE")]
+    appearance_params: Option<PathBuf>,
+    /// Render every frame with one fixed look (one light level, no colour cast, a linear
+    /// camera), as ra6d ≤ 0.1 did.
+    #[arg(long)]
+    fixed_appearance: bool,
     /// Also write the optical depth τ as aerosol/optical_depth/*.exr.
     #[arg(long)]
     write_optical_depth: bool,
@@ -95,6 +105,13 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     if let Some(d) = args.density {
         params.density = d;
     }
+    let mut appearance = match &args.appearance_params {
+        Some(p) => ra6d::dataset::bop::read_json::<AppearanceRanges>(p)?,
+        None => AppearanceRanges::default(),
+    };
+    if args.fixed_appearance {
+        appearance.enabled = false;
+    }
     if args.meshes.len() != args.names.len() {
         anyhow::bail!(
             "--mesh and --name: give one --name per --mesh ({} meshes, {} names)",
@@ -146,6 +163,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         seed: args.seed,
         size,
         params,
+        appearance,
         write_optical_depth: args.write_optical_depth,
         shard: args.shard,
     };

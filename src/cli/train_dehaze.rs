@@ -1,7 +1,7 @@
 //! `ra6d train-dehaze`: train the SCANet-style dehazing network on a split's pairs.
 
 use super::{Status, Ui};
-use ra6d::attention::net::{train, NetConfig, TrainConfig};
+use ra6d::attention::net::{train, Augment, NetConfig, TrainConfig};
 use ra6d::dataset::Dataset;
 use std::path::PathBuf;
 
@@ -9,15 +9,21 @@ use std::path::PathBuf;
 /// pair-derived target, reconstruction branch gated by it) on random crops of the clean /
 /// aerosol pairs of a split, on CPU (burn, Flex backend). Writes MODEL_DIR/config.json,
 /// model.safetensors and train_log.csv after every epoch; losses go to stderr.
+///
+/// `--dataset` is repeatable: synthetic pairs (`ra6d synth`) and pairs made from your own
+/// real captures (`ra6d fog`) train one model, each dataset drawn equally often. Crops
+/// are augmented so that the model learns the haze rather than one camera: one exposure,
+/// white balance and tone curve per crop on both halves, sensor noise on the hazy half,
+/// crops area-sampled at scales down to 1/4 (where the pose pipeline dehazes) and mirrored.
 #[derive(Debug, clap::Args)]
 #[command(long_about)]
 pub struct Args {
-    /// The dataset folder.
-    #[arg(long, default_value = ".")]
-    dataset: PathBuf,
-    /// The split to train on.
-    #[arg(long, default_value = "train")]
-    split: String,
+    /// A dataset folder (repeatable: every dataset is drawn equally often).
+    #[arg(long = "dataset", default_value = ".")]
+    datasets: Vec<PathBuf>,
+    /// The split to train on: one for every dataset, or one per --dataset in order.
+    #[arg(long = "split", default_value = "train")]
+    splits: Vec<String>,
     /// Epochs.
     #[arg(long, default_value_t = TrainConfig::default().epochs)]
     epochs: usize,
@@ -36,13 +42,42 @@ pub struct Args {
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Train without augmentation (one camera response, full-resolution crops only).
+    #[arg(long)]
+    no_augment: bool,
+    /// JSON file of augmentation ranges (any subset of config.json's `train.augment`).
+    #[arg(long, value_name = "FILE", conflicts_with = "no_augment")]
+    augment_params: Option<PathBuf>,
     /// Output model directory.
     #[arg(long)]
     out: PathBuf,
 }
 
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
-    let ds = Dataset::open(&args.dataset)?;
+    if args.splits.len() != 1 && args.splits.len() != args.datasets.len() {
+        anyhow::bail!(
+            "--split: give one split for every dataset or one per --dataset ({} datasets, {} splits)",
+            args.datasets.len(),
+            args.splits.len()
+        );
+    }
+    let sets: Vec<Dataset> = args
+        .datasets
+        .iter()
+        .map(|d| Dataset::open(d))
+        .collect::<Result<_, _>>()?;
+    let sources: Vec<(&Dataset, &str)> = sets
+        .iter()
+        .enumerate()
+        .map(|(i, d)| (d, args.splits[i.min(args.splits.len() - 1)].as_str()))
+        .collect();
+    let augment = if args.no_augment {
+        Augment::none()
+    } else if let Some(p) = &args.augment_params {
+        ra6d::dataset::bop::read_json::<Augment>(p)?
+    } else {
+        Augment::default()
+    };
     let cfg = TrainConfig {
         epochs: args.epochs,
         steps_per_epoch: args.steps,
@@ -50,22 +85,16 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         crop: args.crop,
         lr: args.lr,
         seed: args.seed,
+        augment,
     };
     let t0 = std::time::Instant::now();
-    let info = train(
-        &ds,
-        &args.split,
-        &NetConfig::default(),
-        &cfg,
-        &args.out,
-        &|e, l| {
-            ui.info(format!(
-                "epoch {e}/{}: loss {l:.5} ({:.0} s)",
-                cfg.epochs,
-                t0.elapsed().as_secs_f64()
-            ));
-        },
-    )?;
+    let info = train(&sources, &NetConfig::default(), &cfg, &args.out, &|e, l| {
+        ui.info(format!(
+            "epoch {e}/{}: loss {l:.5} ({:.0} s)",
+            cfg.epochs,
+            t0.elapsed().as_secs_f64()
+        ));
+    })?;
     ui.info(format!(
         "{}: {} epochs on {} in {:.0} s",
         args.out.display(),

@@ -646,6 +646,87 @@ pub struct SensorInput<'a> {
     pub optical: Option<&'a OpticalDepth>,
 }
 
+/// Two-octave value noise is ≈ N(0.5, 0.159²): map it through a logistic CDF so that a
+/// threshold p drops about a fraction p of the pixels, in coherent patches.
+fn spread(n: f64) -> f64 {
+    1.0 / (1.0 + (-1.702 * (n - 0.5) / 0.159).exp())
+}
+
+/// Seeds of the coherent noise fields of one frame's depth sensor.
+#[derive(Debug, Clone, Copy)]
+struct DepthSeeds {
+    pixel: u64,
+    patch: u64,
+    ret: u64,
+}
+
+impl DepthSeeds {
+    fn new(seed: u64) -> Self {
+        DepthSeeds {
+            pixel: seed,
+            patch: noise::hash(seed, &[101]),
+            ret: noise::hash(seed, &[102]),
+        }
+    }
+
+    /// The dropout patch value in [0, 1] at a pixel (coherent over `dropout_patch` px).
+    fn patch(&self, u: f64, v: f64, p: &AerosolParams) -> f64 {
+        spread(noise::fbm2(
+            self.patch,
+            u / p.dropout_patch,
+            v / p.dropout_patch,
+            2,
+            0.5,
+        ))
+    }
+
+    fn gauss(&self, i: usize) -> f64 {
+        noise::normal_fast(noise::hash(self.pixel, &[i as u64]))
+    }
+}
+
+/// What the aerosol does to one depth reading of true depth `z` (mm) at pixel (u, v):
+/// `None` = dropped (τ-driven coherent dropout), else the measured depth (mm, before
+/// range checks): a return from the medium where τ has crossed `return_tau`, or the
+/// surface with the aerosol's extra noise. `clean_sigma` is the sensor's own noise at
+/// `z` (0 for a real depth that already carries it); `mf` the metal factor (1: none).
+#[allow(clippy::too_many_arguments)]
+fn aerosol_reading(
+    z: f64,
+    tau: f64,
+    return_z: f64,
+    mf: f64,
+    drop_floor: f64,
+    (u, v, i): (f64, f64, usize),
+    seeds: &DepthSeeds,
+    k: &Intrinsics,
+    p: &AerosolParams,
+    clean_sigma: f64,
+) -> Option<f64> {
+    let patch = seeds.patch(u, v, p);
+    let gauss = seeds.gauss(i);
+    let p_drop = 1.0 - (-(tau / p.dropout_tau).powf(1.5) * mf).exp();
+    if patch < p_drop.max(drop_floor) {
+        return None;
+    }
+    if return_z > 0.0 {
+        let p_ret = p.return_probability * (1.0 - (-(tau - p.return_tau).max(0.0) * 1.5).exp());
+        let r = spread(noise::fbm2(
+            seeds.ret,
+            u / (0.7 * p.dropout_patch),
+            v / (0.7 * p.dropout_patch),
+            2,
+            0.5,
+        ));
+        if r < p_ret {
+            let s_ret = stereo_sigma_mm(return_z, k.fx, p) * 3.0;
+            return Some(return_z + s_ret * gauss);
+        }
+    }
+    let sigma = stereo_sigma_mm(z, k.fx, p);
+    Some(z + (clean_sigma + sigma * tau + p.tau_noise_mm * tau * mf) * gauss)
+}
+
 /// The 16-bit depth (1 mm units; 0 = no reading) a D435-like sensor returns.
 pub fn sensor_depth(
     input: &SensorInput<'_>,
@@ -656,11 +737,7 @@ pub fn sensor_depth(
 ) -> Vec<u16> {
     let w = size.width;
     let metal = super::render::MaterialKind::Metal.code();
-    let patch_seed = noise::hash(seed, &[101]);
-    let ret_seed = noise::hash(seed, &[102]);
-    // two-octave value noise is ≈ N(0.5, 0.159²): map it through a logistic CDF so that
-    // a threshold p drops about a fraction p of the pixels, in coherent patches
-    let spread = |n: f64| 1.0 / (1.0 + (-1.702 * (n - 0.5) / 0.159).exp());
+    let seeds = DepthSeeds::new(seed);
     (0..size.area())
         .into_par_iter()
         .map(|i| {
@@ -670,58 +747,81 @@ pub fn sensor_depth(
             }
             let (u, v) = ((i % w) as f64, (i / w) as f64);
             let is_metal = input.material[i] == metal;
-            let patch = spread(noise::fbm2(
-                patch_seed,
-                u / p.dropout_patch,
-                v / p.dropout_patch,
-                2,
-                0.5,
-            ));
-            let gauss = noise::normal_fast(noise::hash(seed, &[i as u64]));
             let sigma = stereo_sigma_mm(z, k.fx, p);
-            let mut zm = match input.optical {
+            let zm = match input.optical {
                 None => {
-                    if is_metal && patch < p.clean_metal_dropout {
+                    if is_metal && seeds.patch(u, v, p) < p.clean_metal_dropout {
                         return 0;
                     }
-                    z + sigma * gauss
+                    z + sigma * seeds.gauss(i)
                 }
                 Some(o) => {
-                    let tau = f64::from(o.tau[i]);
                     let mf = if is_metal { p.metal_factor } else { 1.0 };
-                    let p_drop = 1.0 - (-(tau / p.dropout_tau).powf(1.5) * mf).exp();
-                    if patch < p_drop.max(if is_metal { p.clean_metal_dropout } else { 0.0 }) {
-                        return 0;
+                    let floor = if is_metal { p.clean_metal_dropout } else { 0.0 };
+                    match aerosol_reading(
+                        z,
+                        f64::from(o.tau[i]),
+                        f64::from(o.return_z[i]),
+                        mf,
+                        floor,
+                        (u, v, i),
+                        &seeds,
+                        k,
+                        p,
+                        sigma,
+                    ) {
+                        None => return 0,
+                        Some(zm) => zm,
                     }
-                    let rz = f64::from(o.return_z[i]);
-                    if rz > 0.0 {
-                        let p_ret = p.return_probability
-                            * (1.0 - (-(tau - p.return_tau).max(0.0) * 1.5).exp());
-                        let r = spread(noise::fbm2(
-                            ret_seed,
-                            u / (0.7 * p.dropout_patch),
-                            v / (0.7 * p.dropout_patch),
-                            2,
-                            0.5,
-                        ));
-                        if r < p_ret {
-                            let s_ret = stereo_sigma_mm(rz, k.fx, p) * 3.0;
-                            let zr = rz + s_ret * gauss;
-                            return if zr >= p.min_range_mm {
-                                zr.round().min(65535.0) as u16
-                            } else {
-                                0
-                            };
-                        }
-                    }
-                    z + (sigma * (1.0 + tau) + p.tau_noise_mm * tau * mf) * gauss
                 }
             };
-            zm = zm.round();
+            let zm = zm.round();
             if zm < p.min_range_mm || zm > p.max_range_mm {
                 0
             } else {
                 zm.min(65535.0) as u16
+            }
+        })
+        .collect()
+}
+
+/// The aerosol's degradation of a *real* depth map (mm, 0 = no reading): τ-driven
+/// coherent dropout, too-near returns from the medium and the aerosol's extra noise —
+/// and nothing else: the real depth already carries its sensor's own noise, holes and
+/// shadows, so holes stay holes and no second dose of clean noise (nor a metal term) is
+/// added. Returns mm, 0 = no reading.
+pub fn degrade_real_depth(
+    depth_mm: &[f32],
+    optical: &OpticalDepth,
+    k: &Intrinsics,
+    size: ImageSize,
+    p: &AerosolParams,
+    seed: u64,
+) -> Vec<f32> {
+    let w = size.width;
+    let seeds = DepthSeeds::new(seed);
+    (0..size.area())
+        .into_par_iter()
+        .map(|i| {
+            let z = f64::from(depth_mm[i]);
+            if z <= 0.0 {
+                return 0.0;
+            }
+            let (u, v) = ((i % w) as f64, (i / w) as f64);
+            match aerosol_reading(
+                z,
+                f64::from(optical.tau[i]),
+                f64::from(optical.return_z[i]),
+                1.0,
+                0.0,
+                (u, v, i),
+                &seeds,
+                k,
+                p,
+                0.0,
+            ) {
+                Some(zm) if zm >= p.min_range_mm && zm <= p.max_range_mm => zm as f32,
+                _ => 0.0,
             }
         })
         .collect()
@@ -829,5 +929,49 @@ mod tests {
             shadowed.len()
         );
         assert!(!row[60] && !row[40]);
+    }
+
+    #[test]
+    fn real_depth_gets_only_the_aerosols_degradations() {
+        let p = AerosolParams::default();
+        let k = Intrinsics::new(300.0, 300.0, 32.0, 24.0);
+        let size = ImageSize::new(64, 48);
+        let depth: Vec<f32> = (0..size.area())
+            .map(|i| {
+                if i % 7 == 0 {
+                    0.0
+                } else {
+                    900.0 + (i % 64) as f32
+                }
+            })
+            .collect();
+        let clear = OpticalDepth {
+            tau: vec![0.0; size.area()],
+            return_z: vec![0.0; size.area()],
+        };
+        // clear air: the real depth exactly (no second dose of sensor noise), holes kept
+        let d = degrade_real_depth(&depth, &clear, &k, size, &p, 5);
+        assert_eq!(d, depth);
+        // thick steam: most readings dropped, none created, the rest noisier
+        let thick = OpticalDepth {
+            tau: vec![3.0; size.area()],
+            return_z: vec![0.0; size.area()],
+        };
+        let d = degrade_real_depth(&depth, &thick, &k, size, &p, 5);
+        let kept = d.iter().filter(|z| **z > 0.0).count();
+        assert!(kept < size.area() / 5, "{kept}");
+        assert!(d.iter().zip(&depth).all(|(a, b)| *b > 0.0 || *a == 0.0));
+        // medium returns: in front of the surface where the medium crossed return_tau
+        let big = ImageSize::new(320, 240);
+        let ret = OpticalDepth {
+            tau: vec![1.0; big.area()],
+            return_z: vec![400.0; big.area()],
+        };
+        let d = degrade_real_depth(&vec![1000.0; big.area()], &ret, &k, big, &p, 9);
+        let near = d.iter().filter(|z| (350.0..450.0).contains(*z)).count();
+        assert!(near > 0 && near < big.area() / 4, "{near}");
+        assert!(d
+            .iter()
+            .all(|z| *z == 0.0 || *z < 450.0 || (*z - 1000.0).abs() < 80.0));
     }
 }

@@ -11,6 +11,7 @@
 //! (`<scene>/.ra6d/<im>.json`) exist is kept.
 
 pub mod aerosol;
+pub mod appearance;
 pub mod meshes;
 pub mod noise;
 pub mod render;
@@ -64,6 +65,8 @@ pub struct SynthConfig {
     pub size: ImageSize,
     /// Aerosol parameters.
     pub params: AerosolParams,
+    /// Appearance variety (lighting, colour, albedo, camera response).
+    pub appearance: appearance::AppearanceRanges,
     /// Also write `aerosol/optical_depth/*.exr`.
     pub write_optical_depth: bool,
     /// The part of the frames to render (the scene JSON files cover every frame whose
@@ -331,6 +334,7 @@ pub struct RenderedFrame {
 }
 
 /// Renders one frame (clean and aerosol) in memory.
+#[allow(clippy::too_many_arguments)]
 pub fn render_frame(
     target: &Asset,
     others: &[&Asset],
@@ -338,9 +342,11 @@ pub fn render_frame(
     kind: SplitKind,
     size: ImageSize,
     params: &AerosolParams,
+    looks: &appearance::AppearanceRanges,
     seed: u64,
 ) -> RenderedFrame {
     let frame = scene::compose(kind, target, others, size, seed);
+    let look = looks.draw(seed);
     let k = frame.k;
     let mesh_of = |s: Source| -> (&crate::geometry::Mesh, &[MaterialKind]) {
         match s {
@@ -372,18 +378,47 @@ pub fn render_frame(
         .into_par_iter()
         .map(|i| match g.instance[i] {
             0 => [0.0; 3],
-            id => scene::texture_albedo(
-                &frame.placed[id as usize - 1].texture,
-                g.model_point[i],
-                g.color[i],
-            ),
+            id => {
+                let placed = &frame.placed[id as usize - 1];
+                let a = scene::texture_albedo(&placed.texture, g.model_point[i], g.color[i]);
+                if look.is_fixed() {
+                    a
+                } else {
+                    look.albedo(a, matches!(placed.source, Source::Table | Source::Wall))
+                }
+            }
         })
         .collect();
     let light = render::Light {
         position: frame.light,
+        intensity: look.light_intensity,
+        ambient: look.ambient,
         ..render::Light::default()
     };
-    let clean = render::shade(&g, &albedo, &k, &light, [0.5; 3]);
+    let mut clean = render::shade(&g, &albedo, &k, &light, [0.5; 3]);
+    // the light's colour cast and the exposure (identities for the fixed look)
+    let mut params = params.clone();
+    if !look.is_fixed() {
+        let lum = |px: &[f32; 3]| {
+            0.299 * f64::from(px[0]) + 0.587 * f64::from(px[1]) + 0.114 * f64::from(px[2])
+        };
+        let mean = clean
+            .iter()
+            .map(|px| {
+                lum(px) * (0.299 * look.cast[0] + 0.587 * look.cast[1] + 0.114 * look.cast[2])
+            })
+            .sum::<f64>()
+            / clean.len().max(1) as f64;
+        let e = look.exposure(mean);
+        for px in &mut clean {
+            *px = [0, 1, 2].map(|c| (f64::from(px[c]) * look.cast[c] * e) as f32);
+        }
+        // the steam is lit by the same light and seen through the same exposure
+        let scale = look.illumination() * e;
+        params.airlight = [0, 1, 2].map(|c| (params.airlight[c] * look.cast[c] * scale).min(1.0));
+        params.rgb_noise *= look.gain;
+    }
+    let params = &params;
     // aerosol field in the world frame (metres)
     let level = params.density
         * (params.level_min.ln() + frame.level * (params.level_max.ln() - params.level_min.ln()))
@@ -413,6 +448,16 @@ pub fn render_frame(
         &cam_centre,
     );
     let hazy = aerosol::hazy_rgb(&clean, &optical.tau, size, params, noise::hash(seed, &[12]));
+    let respond = |img: Vec<[f32; 3]>| -> Vec<[f32; 3]> {
+        if look.is_fixed() {
+            img
+        } else {
+            img.into_par_iter()
+                .map(|px| px.map(|c| look.respond(c)))
+                .collect()
+        }
+    };
+    let (clean, hazy) = (respond(clean), respond(hazy));
     let to_rgb = |img: &[[f32; 3]], s: u64| {
         RgbImage::from_vec(size, aerosol::quantize_rgb(img, params.rgb_noise, s))
             .unwrap_or_else(|_| RgbImage::new(size))
@@ -535,6 +580,9 @@ pub fn run(cfg: &SynthConfig, progress: &dyn Progress) -> Result<SynthReport> {
     cfg.params
         .check()
         .map_err(|m| Error::Usage(format!("aerosol parameter {m}")))?;
+    cfg.appearance
+        .check()
+        .map_err(|m| Error::Usage(format!("appearance parameter {m}")))?;
     if cfg.size.width < 16 || cfg.size.height < 16 {
         return Err(Error::Usage(format!(
             "--size: {} is too small (at least 16x16)",
@@ -548,6 +596,15 @@ pub fn run(cfg: &SynthConfig, progress: &dyn Progress) -> Result<SynthReport> {
         source,
     })? + "\n";
     crate::io::write_bytes_atomic(&cfg.out.join("aerosol_params.json"), params_json.as_bytes())?;
+    let look_json =
+        serde_json::to_string_pretty(&cfg.appearance).map_err(|source| Error::Json {
+            path: cfg.out.join("appearance_params.json"),
+            source,
+        })? + "\n";
+    crate::io::write_bytes_atomic(
+        &cfg.out.join("appearance_params.json"),
+        look_json.as_bytes(),
+    )?;
     let planes = Planes::new();
     struct Job<'a> {
         split: &'a str,
@@ -596,6 +653,7 @@ pub fn run(cfg: &SynthConfig, progress: &dyn Progress) -> Result<SynthReport> {
                 split_kind(j.split),
                 cfg.size,
                 &cfg.params,
+                &cfg.appearance,
                 seed,
             );
             write_frame(&r, &paths, target, cfg.write_optical_depth)?;

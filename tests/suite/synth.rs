@@ -1,11 +1,12 @@
 //! `ra6d synth`: exact ground truth, determinism, resumption, and the physics trends.
 
-use crate::util::{files_below, s};
+use crate::util::{assert_same_tree, s};
 use nalgebra::{Point3, Vector3};
 use ra6d::camera::Intrinsics;
 use ra6d::geometry::{Mesh, Pose};
 use ra6d::image::ImageSize;
 use ra6d::synth::aerosol::{self, AerosolParams};
+use ra6d::synth::appearance::AppearanceRanges;
 use ra6d::synth::scene::SplitKind;
 use ra6d::synth::{builtin_asset, frame_seed, render_frame, Planes, RenderedFrame};
 use std::process::Command;
@@ -87,7 +88,29 @@ const SIZE: ImageSize = ImageSize {
     height: 240,
 };
 
+/// A frame with the default (varied) appearance.
 fn frame(name: &str, kind: SplitKind, im: u32, params: &AerosolParams) -> RenderedFrame {
+    frame_with(name, kind, im, params, &AppearanceRanges::default())
+}
+
+/// A frame with one fixed look: the physics tests below measure the aerosol model, not
+/// the camera (pooling pixels of frames with different gammas and exposures would mix
+/// the aerosol's contrast loss with the tone curves').
+fn fixed_frame(name: &str, kind: SplitKind, im: u32, params: &AerosolParams) -> RenderedFrame {
+    let fixed = AppearanceRanges {
+        enabled: false,
+        ..AppearanceRanges::default()
+    };
+    frame_with(name, kind, im, params, &fixed)
+}
+
+fn frame_with(
+    name: &str,
+    kind: SplitKind,
+    im: u32,
+    params: &AerosolParams,
+    looks: &AppearanceRanges,
+) -> RenderedFrame {
     let target = builtin_asset(name).unwrap();
     let others: Vec<_> = ["cat", "glue", "ballvalve", "globevalve"]
         .iter()
@@ -107,6 +130,7 @@ fn frame(name: &str, kind: SplitKind, im: u32, params: &AerosolParams) -> Render
         kind,
         SIZE,
         params,
+        looks,
         frame_seed(0, split, target.obj_id, im),
     )
 }
@@ -178,7 +202,7 @@ fn aerosol_trends_over_optical_depth_bins() {
         ("cat", 4),
         ("glue", 5),
     ] {
-        let r = frame(name, SplitKind::Test, im, &params);
+        let r = fixed_frame(name, SplitKind::Test, im, &params);
         let y = |img: &ra6d::image::RgbImage, i: usize| {
             let p = &img.data()[3 * i..3 * i + 3];
             0.299 * f64::from(p[0]) + 0.587 * f64::from(p[1]) + 0.114 * f64::from(p[2])
@@ -262,7 +286,7 @@ fn optical_depth_predicts_luminance_deviation() {
     };
     let mut rhos = Vec::new();
     for im in 0..40u32 {
-        let r = frame("ballvalve", SplitKind::Test, im, &params);
+        let r = fixed_frame("ballvalve", SplitKind::Test, im, &params);
         let t: Vec<f64> = r.tau.iter().map(|&v| f64::from(v)).collect();
         let mut sorted = t.clone();
         sorted.sort_by(f64::total_cmp);
@@ -303,18 +327,6 @@ fn synth(out: &std::path::Path, threads: &str, extra: &[&str]) -> String {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn assert_same_tree(a: &std::path::Path, b: &std::path::Path) {
-    let fa = files_below(a);
-    assert_eq!(fa, files_below(b));
-    for f in &fa {
-        assert!(
-            std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
-            "{} differs",
-            f.display()
-        );
-    }
 }
 
 #[test]
@@ -409,4 +421,40 @@ fn user_mesh_is_added() {
     let info = std::fs::read_to_string(out.join("models/models_info.json")).unwrap();
     assert!(info.contains("\"name\":\"wedge\""), "{info}");
     crate::util::ra6d(&["validate", s(&out)]).expect_code(0);
+}
+
+#[test]
+fn appearance_varies_per_frame_and_leaves_geometry_alone() {
+    let params = AerosolParams::default();
+    let (mut means, mut warm) = (Vec::new(), Vec::new());
+    for im in 0..12u32 {
+        let v = frame("cat", SplitKind::Test, im, &params);
+        let f = fixed_frame("cat", SplitKind::Test, im, &params);
+        // the look is drawn apart from the scene: same pose, masks, depth and steam
+        assert_eq!(v.frame.target_pose.r, f.frame.target_pose.r);
+        assert_eq!(v.frame.target_pose.t, f.frame.target_pose.t);
+        assert!(v.mask_visib == f.mask_visib);
+        assert!(v.clean_depth == f.clean_depth && v.aerosol_depth == f.aerosol_depth);
+        assert!(v.tau == f.tau);
+        let d = v.clean_rgb.data();
+        let n = (d.len() / 3) as f64;
+        let ch = |c: usize| {
+            d.iter()
+                .skip(c)
+                .step_by(3)
+                .map(|x| f64::from(*x))
+                .sum::<f64>()
+                / n
+        };
+        means.push(0.299 * ch(0) + 0.587 * ch(1) + 0.114 * ch(2));
+        warm.push(ch(0) / ch(2).max(1.0));
+    }
+    let spread = |v: &[f64]| {
+        v.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+            / v.iter().copied().fold(f64::INFINITY, f64::min)
+    };
+    // auto-exposure aims at 0.3–0.6 of white; casts tilt red against blue by ±15–20 %
+    assert!(spread(&means) > 1.3, "mean luminance {means:?}");
+    assert!(spread(&warm) > 1.15, "R/B {warm:?}");
+    assert!(means.iter().all(|m| (40.0..200.0).contains(m)), "{means:?}");
 }
