@@ -479,11 +479,13 @@ fn load_pairs(ds: &crate::dataset::Dataset, split: &str, crop: usize) -> crate::
 
 /// Trains the network on the pairs of every (dataset, split) in `sources` (each source
 /// drawn equally often) and writes `out/{config.json, model.safetensors, train_log.csv}`
-/// after every epoch. `log` receives (epoch, mean loss).
+/// after every epoch. `init`: a model directory to start from (fine-tuning; its
+/// architecture replaces `net_cfg`). `log` receives (epoch, mean loss).
 pub fn train(
     sources: &[(&crate::dataset::Dataset, &str)],
     net_cfg: &NetConfig,
     cfg: &TrainConfig,
+    init: Option<&std::path::Path>,
     out: &std::path::Path,
     log: &dyn Fn(usize, f64),
 ) -> crate::Result<ModelInfo> {
@@ -519,7 +521,22 @@ pub fn train(
     let base = Device::flex();
     base.seed(cfg.seed);
     let dev = base.clone().autodiff();
-    let mut net = DehazeNet::new(net_cfg, &dev);
+    let (net_cfg, mut net, start) = match init {
+        None => (
+            net_cfg.clone(),
+            DehazeNet::new(net_cfg, &dev),
+            String::new(),
+        ),
+        Some(dir) => {
+            let (info, net) = load_net(dir, &dev)?;
+            (
+                info.net,
+                net,
+                format!("; fine-tuned from {}", dir.display()),
+            )
+        }
+    };
+    let net_cfg = &net_cfg;
     let mut optim = AdamConfig::new().init();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
     let loss_fn = burn::nn::loss::SmoothL1LossConfig::new().init();
@@ -527,7 +544,7 @@ pub fn train(
         kind: "ra6d-dehaze-net".into(),
         net: net_cfg.clone(),
         train: cfg.clone(),
-        data: described.join("; "),
+        data: described.join("; ") + &start,
         epochs_done: 0,
         losses: Vec::new(),
     };
@@ -562,6 +579,31 @@ pub fn train(
     Ok(info)
 }
 
+/// Reads a model directory (`config.json`, `model.safetensors`) onto `dev`.
+fn load_net(dir: &std::path::Path, dev: &Device) -> crate::Result<(ModelInfo, DehazeNet)> {
+    use burn::store::{ModuleSnapshot, SafetensorsStore};
+    let info: ModelInfo = crate::dataset::bop::read_json(&dir.join("config.json"))?;
+    let mut net = DehazeNet::new(&info.net, dev);
+    let weights = dir.join("model.safetensors");
+    if !weights.exists() {
+        return Err(crate::Error::io(
+            &weights,
+            std::io::Error::new(std::io::ErrorKind::NotFound, "model weights not found"),
+        ));
+    }
+    let res = net
+        .load_from(&mut SafetensorsStore::from_file(&weights))
+        .map_err(|e| crate::Error::invalid(&weights, "weights", e.to_string()))?;
+    if !res.missing.is_empty() || !res.errors.is_empty() {
+        return Err(crate::Error::invalid(
+            &weights,
+            "weights",
+            format!("missing {:?}, errors {:?}", res.missing, res.errors),
+        ));
+    }
+    Ok((info, net))
+}
+
 /// A trained network ready for inference.
 pub struct Dehazer {
     net: DehazeNet,
@@ -579,27 +621,8 @@ impl std::fmt::Debug for Dehazer {
 impl Dehazer {
     /// Loads `dir/config.json` and `dir/model.safetensors`.
     pub fn load(dir: &std::path::Path) -> crate::Result<Dehazer> {
-        use burn::store::{ModuleSnapshot, SafetensorsStore};
-        let info: ModelInfo = crate::dataset::bop::read_json(&dir.join("config.json"))?;
         let dev = Device::flex();
-        let mut net = DehazeNet::new(&info.net, &dev);
-        let weights = dir.join("model.safetensors");
-        if !weights.exists() {
-            return Err(crate::Error::io(
-                &weights,
-                std::io::Error::new(std::io::ErrorKind::NotFound, "model weights not found"),
-            ));
-        }
-        let res = net
-            .load_from(&mut SafetensorsStore::from_file(&weights))
-            .map_err(|e| crate::Error::invalid(&weights, "weights", e.to_string()))?;
-        if !res.missing.is_empty() || !res.errors.is_empty() {
-            return Err(crate::Error::invalid(
-                &weights,
-                "weights",
-                format!("missing {:?}, errors {:?}", res.missing, res.errors),
-            ));
-        }
+        let (info, net) = load_net(dir, &dev)?;
         Ok(Dehazer { net, dev, info })
     }
 

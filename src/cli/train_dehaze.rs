@@ -48,6 +48,10 @@ pub struct Args {
     /// JSON file of augmentation ranges (any subset of config.json's `train.augment`).
     #[arg(long, value_name = "FILE", conflicts_with = "no_augment")]
     augment_params: Option<PathBuf>,
+    /// Start from this model directory's weights and architecture (fine-tuning, e.g. the
+    /// shipped dehazer on `ra6d fog` pairs of your own captures).
+    #[arg(long, value_name = "MODEL_DIR")]
+    init: Option<PathBuf>,
     /// Output model directory.
     #[arg(long)]
     out: PathBuf,
@@ -88,13 +92,20 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         augment,
     };
     let t0 = std::time::Instant::now();
-    let info = train(&sources, &NetConfig::default(), &cfg, &args.out, &|e, l| {
-        ui.info(format!(
-            "epoch {e}/{}: loss {l:.5} ({:.0} s)",
-            cfg.epochs,
-            t0.elapsed().as_secs_f64()
-        ));
-    })?;
+    let info = train(
+        &sources,
+        &NetConfig::default(),
+        &cfg,
+        args.init.as_deref(),
+        &args.out,
+        &|e, l| {
+            ui.info(format!(
+                "epoch {e}/{}: loss {l:.5} ({:.0} s)",
+                cfg.epochs,
+                t0.elapsed().as_secs_f64()
+            ));
+        },
+    )?;
     ui.info(format!(
         "{}: {} epochs on {} in {:.0} s",
         args.out.display(),

@@ -5,9 +5,9 @@
 use crate::util::{files_below, ra6d};
 use std::path::Path;
 
-/// The trained pose models shipped under `sample_data/models/` (made by `ra6d train`, see
-/// sample_data/README.md): not regenerated here.
-pub const TRAINED_MODELS: [&str; 3] = ["teacher", "ra6d", "ffb6d-aerosol"];
+/// The trained models shipped under `sample_data/models/` (made by `ra6d train` and
+/// `ra6d train-dehaze`, see sample_data/README.md): not regenerated here.
+pub const TRAINED_MODELS: [&str; 4] = ["teacher", "ra6d", "ffb6d-aerosol", "dehaze"];
 
 fn is_trained_model(rel: &Path) -> bool {
     TRAINED_MODELS
