@@ -28,6 +28,29 @@ pub struct NetConfig {
     pub recon_blocks: usize,
     /// Initial α of the attention gate.
     pub alpha: f32,
+    /// How the reconstruction branch forms the restored image (absent in models of
+    /// ra6d ≤ 0.1: `residual`).
+    #[serde(default = "Output::residual")]
+    pub output: Output,
+}
+
+/// The restored image's form.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Output {
+    /// J = x' + Δ: the gated input plus a learned residual.
+    Residual,
+    /// J = (x − A)/t̂ + A + Δ: the scattering model inverted with a learned transmission
+    /// map t̂ ∈ [0.05, 1] and a learned global airlight A (3 values from the deepest
+    /// features), plus a learned residual. The haze is removed by the formula, as DCP
+    /// does, so that it transfers to image content the network has not seen.
+    Physics,
+}
+
+impl Output {
+    fn residual() -> Output {
+        Output::Residual
+    }
 }
 
 impl Default for NetConfig {
@@ -38,6 +61,7 @@ impl Default for NetConfig {
             recon_width: 16,
             recon_blocks: 2,
             alpha: 0.25,
+            output: Output::Physics,
         }
     }
 }
@@ -100,6 +124,10 @@ pub struct DehazeNet {
     r_up1: ConvTranspose2d,
     r_up2: ConvTranspose2d,
     r_out: Conv2d,
+    /// Transmission head (physics output): full-resolution features → t̂.
+    r_trans: Option<Conv2d>,
+    /// Airlight head (physics output): pooled deepest features → A.
+    r_air: Option<Conv2d>,
 }
 
 /// Output of [`DehazeNet::forward`].
@@ -140,6 +168,8 @@ impl DehazeNet {
             r_up1: up(4 * r, 2 * r),
             r_up2: up(2 * r, r),
             r_out: conv(r, 3, 3, 1, 1, dev),
+            r_trans: (cfg.output == Output::Physics).then(|| conv(r, 1, 3, 1, 1, dev)),
+            r_air: (cfg.output == Output::Physics).then(|| conv(4 * r, 3, 1, 1, 1, dev)),
         }
     }
 
@@ -153,16 +183,25 @@ impl DehazeNet {
         let m = sigmoid(self.a_tail.forward(y));
         let alpha = self.alpha.val().reshape([1, 1, 1, 1]).expand([b, 3, h, w]);
         let m3 = m.clone().expand([b, 3, h, w]);
-        let gated = alpha.clone() * m3 * x.clone() + (alpha.neg() + 1.0) * x;
+        let gated = alpha.clone() * m3 * x.clone() + (alpha.neg() + 1.0) * x.clone();
         let e0 = relu(self.r_in.forward(gated.clone()));
         let e1 = relu(self.r_down1.forward(e0.clone()));
         let mut z = relu(self.r_down2.forward(e1.clone()));
         for blk in &self.r_blocks {
             z = blk.forward(z);
         }
+        let pooled = z.clone().mean_dim(2).mean_dim(3);
         let u1 = relu(self.r_up1.forward(z)) + e1;
         let u2 = relu(self.r_up2.forward(u1)) + e0;
-        let restored = gated + self.r_out.forward(u2);
+        let delta = self.r_out.forward(u2.clone());
+        let restored = match (&self.r_trans, &self.r_air) {
+            (Some(tc), Some(ac)) => {
+                let t = sigmoid(tc.forward(u2)) * 0.95 + 0.05;
+                let a = sigmoid(ac.forward(pooled)).expand([b, 3, h, w]);
+                (x - a.clone()) / t.expand([b, 3, h, w]) + a + delta
+            }
+            _ => gated + delta,
+        };
         NetOutput {
             restored,
             attention: m,
@@ -688,6 +727,7 @@ mod tests {
             recon_width: 4,
             recon_blocks: 1,
             alpha: 0.25,
+            output: Output::Physics,
         }
     }
 
@@ -761,5 +801,112 @@ mod tests {
         }
         eprintln!("training test: loss {first} -> {last}");
         assert!(last < 0.8 * first, "loss {first} → {last}");
+    }
+
+    /// A convolution that outputs the constant `value` whatever its input.
+    fn constant(c: &Conv2d, value: f32, dev: &Device) -> Conv2d {
+        let mut c = c.clone();
+        c.weight = Param::from_tensor(Tensor::zeros(c.weight.val().dims(), dev));
+        let n = c.weight.val().dims()[0];
+        c.bias = Some(Param::from_tensor(Tensor::from_data(
+            TensorData::new(vec![value; n], [n]),
+            dev,
+        )));
+        c
+    }
+
+    #[test]
+    fn physics_output_inverts_the_scattering_model() {
+        // t̂ = 0.05 + 0.95·σ(b_t), A = σ(b_a), Δ = 0: J = (x − A)/t̂ + A exactly
+        let dev = Device::flex();
+        let mut net = DehazeNet::new(&tiny(), &dev);
+        let logit = |p: f32| (p / (1.0 - p)).ln();
+        let (t, a) = (0.05 + 0.95 * 0.4f32, 0.8f32);
+        net.r_trans = net.r_trans.as_ref().map(|c| constant(c, logit(0.4), &dev));
+        net.r_air = net.r_air.as_ref().map(|c| constant(c, logit(a), &dev));
+        net.r_out = constant(&net.r_out, 0.0, &dev);
+        let (x, _, _) = batch(&dev, 1);
+        let xs: Vec<f32> = x
+            .clone()
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec()
+            .unwrap();
+        let j: Vec<f32> = net
+            .forward(x)
+            .restored
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec()
+            .unwrap();
+        for (xi, ji) in xs.iter().zip(&j) {
+            let want = (xi - a) / t + a;
+            assert!((ji - want).abs() < 1e-5, "{ji} vs {want}");
+        }
+        // a residual model has no physics heads, and old configs read as residual
+        let old: NetConfig = serde_json::from_str(
+            r#"{"attention_width":4,"attention_blocks":1,"recon_width":4,"recon_blocks":1,"alpha":0.25}"#,
+        )
+        .unwrap();
+        assert_eq!(old.output, Output::Residual);
+        let r = DehazeNet::new(&old, &dev);
+        assert!(r.r_trans.is_none() && r.r_air.is_none());
+    }
+
+    #[test]
+    fn crops_are_exact_without_augmentation_and_consistent_with_it() {
+        use rand::SeedableRng;
+        let dev = Device::flex();
+        let (w, h) = (40usize, 32usize);
+        let px = |u: usize, v: usize, c: usize| ((u * 5 + v * 3 + c * 50) % 256) as u8;
+        let img: Vec<u8> = (0..h)
+            .flat_map(|v| (0..w).flat_map(move |u| (0..3).map(move |c| px(u, v, c))))
+            .collect();
+        let pair = || Pair {
+            w,
+            h,
+            hazy: img.clone(),
+            clean: img.clone(),
+            target: (0..w * h).map(|i| (i % 256) as u8).collect(),
+        };
+        let mut cfg = TrainConfig {
+            batch: 1,
+            crop: 16,
+            augment: Augment::none(),
+            ..TrainConfig::default()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let (x, y, _) = crops(&[vec![pair()]], &cfg, &mut rng, &dev);
+        let xs: Vec<f32> = x.into_data().convert::<f32>().try_into_vec().unwrap();
+        let ys: Vec<f32> = y.into_data().convert::<f32>().try_into_vec().unwrap();
+        assert_eq!(xs, ys);
+        // some 16×16 window of the image, value for value
+        let found = (0..=h - 16).any(|v0| {
+            (0..=w - 16).any(|u0| {
+                (0..3).all(|c| {
+                    (0..16).all(|v| {
+                        (0..16).all(|u| {
+                            xs[(c * 16 + v) * 16 + u] == f32::from(px(u0 + u, v0 + v, c)) / 255.0
+                        })
+                    })
+                })
+            })
+        });
+        assert!(found);
+        // augmented: hazy and clean of one pair get one response (equal without noise),
+        // values stay in [0, 1]
+        cfg.augment = Augment {
+            noise: 0.0,
+            ..Augment::default()
+        };
+        for s in 0..5 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s);
+            let (x, y, m) = crops(&[vec![pair()]], &cfg, &mut rng, &dev);
+            let xs: Vec<f32> = x.into_data().convert::<f32>().try_into_vec().unwrap();
+            let ys: Vec<f32> = y.into_data().convert::<f32>().try_into_vec().unwrap();
+            assert_eq!(xs, ys);
+            assert!(xs.iter().all(|v| (0.0..=1.0).contains(v)));
+            assert_eq!(m.dims(), [1, 1, 16, 16]);
+        }
     }
 }
