@@ -32,6 +32,28 @@ pub struct NetConfig {
     /// ra6d ≤ 0.1: `residual`).
     #[serde(default = "Output::residual")]
     pub output: Output,
+    /// Where the physics output's airlight comes from (absent: `learned`).
+    #[serde(default = "Airlight::learned")]
+    pub airlight: Airlight,
+}
+
+/// The airlight of the physics output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Airlight {
+    /// Three values from the deepest features (a 1×1 convolution of their global mean).
+    Learned,
+    /// The dark channel prior's rule on the whole input image (as DehazeNet, Cai et al.
+    /// 2016, pairs a learned transmission with a classical airlight): the network only
+    /// has to learn the transmission, which depends on local haze cues, not on the
+    /// scene's overall colour.
+    DarkChannel,
+}
+
+impl Airlight {
+    fn learned() -> Airlight {
+        Airlight::Learned
+    }
 }
 
 /// The restored image's form.
@@ -62,6 +84,7 @@ impl Default for NetConfig {
             recon_blocks: 2,
             alpha: 0.25,
             output: Output::Physics,
+            airlight: Airlight::DarkChannel,
         }
     }
 }
@@ -169,12 +192,13 @@ impl DehazeNet {
             r_up2: up(2 * r, r),
             r_out: conv(r, 3, 3, 1, 1, dev),
             r_trans: (cfg.output == Output::Physics).then(|| conv(r, 1, 3, 1, 1, dev)),
-            r_air: (cfg.output == Output::Physics).then(|| conv(4 * r, 3, 1, 1, 1, dev)),
+            r_air: (cfg.output == Output::Physics && cfg.airlight == Airlight::Learned)
+                .then(|| conv(4 * r, 3, 1, 1, 1, dev)),
         }
     }
 
     /// Runs the network on hazy images [B, 3, H, W] in [0, 1]; H and W divisible by 4.
-    pub fn forward(&self, x: Tensor<4>) -> NetOutput {
+    pub fn forward(&self, x: Tensor<4>, airlight: Option<Tensor<4>>) -> NetOutput {
         let [b, _, h, w] = x.dims();
         let mut y = relu(self.a_head.forward(x.clone()));
         for blk in &self.a_blocks {
@@ -194,13 +218,19 @@ impl DehazeNet {
         let u1 = relu(self.r_up1.forward(z)) + e1;
         let u2 = relu(self.r_up2.forward(u1)) + e0;
         let delta = self.r_out.forward(u2.clone());
-        let restored = match (&self.r_trans, &self.r_air) {
-            (Some(tc), Some(ac)) => {
+        let restored = match &self.r_trans {
+            Some(tc) => {
                 let t = sigmoid(tc.forward(u2)) * 0.95 + 0.05;
-                let a = sigmoid(ac.forward(pooled)).expand([b, 3, h, w]);
+                let a = match (&self.r_air, airlight) {
+                    (Some(ac), _) => sigmoid(ac.forward(pooled)),
+                    (None, Some(a)) => a,
+                    // no airlight given to a dark-channel model: white
+                    (None, None) => Tensor::ones([b, 3, 1, 1], &x.device()),
+                }
+                .expand([b, 3, h, w]);
                 (x - a.clone()) / t.expand([b, 3, h, w]) + a + delta
             }
-            _ => gated + delta,
+            None => gated + delta,
         };
         NetOutput {
             restored,
@@ -345,6 +375,8 @@ struct Pair {
     hazy: Vec<u8>,
     clean: Vec<u8>,
     target: Vec<u8>,
+    /// The hazy frame's dark-channel airlight.
+    air: [f32; 3],
 }
 
 /// One camera response drawn for a crop: per-channel gain, then the tone exponent.
@@ -419,9 +451,10 @@ fn crops(
     cfg: &TrainConfig,
     rng: &mut impl rand::Rng,
     dev: &Device,
-) -> (Tensor<4>, Tensor<4>, Tensor<4>) {
+) -> (Tensor<4>, Tensor<4>, Tensor<4>, Tensor<4>) {
     let (b, c) = (cfg.batch, cfg.crop);
     let a = &cfg.augment;
+    let mut air = Vec::with_capacity(b * 3);
     let (mut x, mut y, mut m) = (
         Vec::with_capacity(b * 3 * c * c),
         Vec::with_capacity(b * 3 * c * c),
@@ -446,6 +479,8 @@ fn crops(
         );
         let flip = a.flip && rng.random::<bool>();
         let r = Response::draw(a, rng);
+        // the frame's airlight through the crop's camera response (pointwise)
+        air.extend((0..3).map(|ch| r.apply(p.air[ch], ch)));
         let geo = (u0, v0, side, c);
         for ch in 0..3 {
             for v in 0..c {
@@ -474,7 +509,8 @@ fn crops(
         }
     }
     let t = |v: Vec<f32>, ch: usize| Tensor::<4>::from_data(TensorData::new(v, [b, ch, c, c]), dev);
-    (t(x, 3), t(y, 3), t(m, 1))
+    let air = Tensor::<4>::from_data(TensorData::new(air, [b, 3, 1, 1]), dev);
+    (t(x, 3), t(y, 3), t(m, 1), air)
 }
 
 /// The clean/aerosol pairs of one split of a dataset, at least `crop` px on each side.
@@ -498,9 +534,12 @@ fn load_pairs(ds: &crate::dataset::Dataset, split: &str, crop: usize) -> crate::
             .iter()
             .map(|v| (v * 255.0).round() as u8)
             .collect();
+        let unit: Vec<f32> = hazy.data().iter().map(|v| f32::from(*v) / 255.0).collect();
+        let air = super::priors::dark_channel_airlight(&unit, hazy.width(), hazy.height());
         pairs.push(Pair {
             w: hazy.width(),
             h: hazy.height(),
+            air,
             hazy: hazy.into_vec(),
             clean: clean.into_vec(),
             target,
@@ -591,8 +630,8 @@ pub fn train(
     for epoch in 0..cfg.epochs {
         let mut total = 0.0;
         for _ in 0..cfg.steps_per_epoch {
-            let (x, y, m) = crops(&data, cfg, &mut rng, &dev);
-            let o = net.forward(x);
+            let (x, y, m, air) = crops(&data, cfg, &mut rng, &dev);
+            let o = net.forward(x, Some(air));
             let loss = loss_fn.forward(o.restored, y).mean()
                 + loss_fn.forward(o.attention, m).mean() * 0.3;
             total += f64::from(loss.clone().into_scalar::<f32>());
@@ -680,7 +719,14 @@ impl Dehazer {
             }
         }
         let t = Tensor::<4>::from_data(TensorData::new(x, [1, 3, ph, pw]), &self.dev);
-        let o = self.net.forward(t);
+        let air = (self.info.net.output == Output::Physics
+            && self.info.net.airlight == Airlight::DarkChannel)
+            .then(|| {
+                let unit: Vec<f32> = img.data().iter().map(|v| f32::from(*v) / 255.0).collect();
+                let a = super::priors::dark_channel_airlight(&unit, w, h);
+                Tensor::<4>::from_data(TensorData::new(a.to_vec(), [1, 3, 1, 1]), &self.dev)
+            });
+        let o = self.net.forward(t, air);
         let r: Vec<f32> = o
             .restored
             .into_data()
@@ -728,6 +774,7 @@ mod tests {
             recon_blocks: 1,
             alpha: 0.25,
             output: Output::Physics,
+            airlight: Airlight::Learned,
         }
     }
 
@@ -762,7 +809,7 @@ mod tests {
         let dev = Device::flex();
         let net = DehazeNet::new(&tiny(), &dev);
         let (x, _, _) = batch(&dev, 0);
-        let o = net.forward(x);
+        let o = net.forward(x, None);
         assert_eq!(o.restored.dims(), [2, 3, 16, 24]);
         assert_eq!(o.attention.dims(), [2, 1, 16, 24]);
         let m: Vec<f32> = o
@@ -788,7 +835,7 @@ mod tests {
         // initial weights come from the device's global generator, which tests running in
         // parallel share: the bound leaves room for any draw
         for step in 0..100 {
-            let o = net.forward(x.clone());
+            let o = net.forward(x.clone(), None);
             let loss = loss_fn.forward(o.restored, y.clone()).mean()
                 + loss_fn.forward(o.attention, m.clone()).mean() * 0.3;
             let l = f64::from(loss.clone().into_scalar::<f32>());
@@ -833,7 +880,7 @@ mod tests {
             .try_into_vec()
             .unwrap();
         let j: Vec<f32> = net
-            .forward(x)
+            .forward(x.clone(), None)
             .restored
             .into_data()
             .convert::<f32>()
@@ -849,8 +896,33 @@ mod tests {
         )
         .unwrap();
         assert_eq!(old.output, Output::Residual);
+        assert_eq!(old.airlight, Airlight::Learned);
         let r = DehazeNet::new(&old, &dev);
         assert!(r.r_trans.is_none() && r.r_air.is_none());
+        // a dark-channel model takes the airlight it is given
+        let cfg = NetConfig {
+            airlight: Airlight::DarkChannel,
+            ..tiny()
+        };
+        let mut dc = DehazeNet::new(&cfg, &dev);
+        assert!(dc.r_air.is_none());
+        dc.r_trans = dc.r_trans.as_ref().map(|c| constant(c, logit(0.4), &dev));
+        dc.r_out = constant(&dc.r_out, 0.0, &dev);
+        let given =
+            Tensor::<4>::from_data(TensorData::new(vec![0.7f32, 0.8, 0.9], [1, 3, 1, 1]), &dev)
+                .repeat_dim(0, 2);
+        let j: Vec<f32> = dc
+            .forward(x, Some(given))
+            .restored
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec()
+            .unwrap();
+        let plane = 16 * 24;
+        for (i, (xi, ji)) in xs.iter().zip(&j).enumerate() {
+            let a = [0.7f32, 0.8, 0.9][(i / plane) % 3];
+            assert!((ji - ((xi - a) / t + a)).abs() < 1e-5);
+        }
     }
 
     #[test]
@@ -868,6 +940,7 @@ mod tests {
             hazy: img.clone(),
             clean: img.clone(),
             target: (0..w * h).map(|i| (i % 256) as u8).collect(),
+            air: [0.9; 3],
         };
         let mut cfg = TrainConfig {
             batch: 1,
@@ -876,7 +949,7 @@ mod tests {
             ..TrainConfig::default()
         };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
-        let (x, y, _) = crops(&[vec![pair()]], &cfg, &mut rng, &dev);
+        let (x, y, _, _) = crops(&[vec![pair()]], &cfg, &mut rng, &dev);
         let xs: Vec<f32> = x.into_data().convert::<f32>().try_into_vec().unwrap();
         let ys: Vec<f32> = y.into_data().convert::<f32>().try_into_vec().unwrap();
         assert_eq!(xs, ys);
@@ -901,7 +974,8 @@ mod tests {
         };
         for s in 0..5 {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s);
-            let (x, y, m) = crops(&[vec![pair()]], &cfg, &mut rng, &dev);
+            let (x, y, m, air) = crops(&[vec![pair()]], &cfg, &mut rng, &dev);
+            assert_eq!(air.dims(), [1, 3, 1, 1]);
             let xs: Vec<f32> = x.into_data().convert::<f32>().try_into_vec().unwrap();
             let ys: Vec<f32> = y.into_data().convert::<f32>().try_into_vec().unwrap();
             assert_eq!(xs, ys);
