@@ -68,7 +68,7 @@ both resolutions. Skipped, with the reason, when ``ra6d fog --help`` fails.
 Usage::
 
     python3 benches/real_photos.py [--ra6d target/release/ra6d] \\
-        [--model sample_data/models/ra6d/dehaze] [--out /tmp/ra6d-real-photos] \\
+        [--model sample_data/models/dehaze] [--out /tmp/ra6d-real-photos] \\
         [--format markdown|json] [--skip-fog]
 
 stdout: markdown tables (or the JSON with --format json); OUT/results.json always.
@@ -464,7 +464,7 @@ def agreement(recs: list[dict]) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--ra6d", type=Path, default=REPO / "target" / "release" / "ra6d")
-    ap.add_argument("--model", type=Path, default=REPO / "sample_data" / "models" / "ra6d" / "dehaze")
+    ap.add_argument("--model", type=Path, default=REPO / "sample_data" / "models" / "dehaze")
     ap.add_argument("--out", type=Path, default=Path("/tmp/ra6d-real-photos"))
     ap.add_argument("--format", choices=("markdown", "json"), default="markdown")
     ap.add_argument("--skip-fog", action="store_true", help="skip the `ra6d fog` part")
