@@ -160,6 +160,8 @@ pub struct NetOutput {
     pub restored: Tensor<4>,
     /// Attention map [B, 1, H, W] in [0, 1].
     pub attention: Tensor<4>,
+    /// The physics output's transmission map t̂ [B, 1, H, W] (None: residual output).
+    pub transmission: Option<Tensor<4>>,
 }
 
 impl DehazeNet {
@@ -218,9 +220,11 @@ impl DehazeNet {
         let u1 = relu(self.r_up1.forward(z)) + e1;
         let u2 = relu(self.r_up2.forward(u1)) + e0;
         let delta = self.r_out.forward(u2.clone());
+        let mut transmission = None;
         let restored = match &self.r_trans {
             Some(tc) => {
                 let t = sigmoid(tc.forward(u2)) * 0.95 + 0.05;
+                transmission = Some(t.clone());
                 let a = match (&self.r_air, airlight) {
                     (Some(ac), _) => sigmoid(ac.forward(pooled)),
                     (None, Some(a)) => a,
@@ -235,6 +239,7 @@ impl DehazeNet {
         NetOutput {
             restored,
             attention: m,
+            transmission,
         }
     }
 }
@@ -257,6 +262,11 @@ pub struct TrainConfig {
     /// Photometric and scale augmentation (absent in models of ra6d ≤ 0.1: none).
     #[serde(default = "Augment::none")]
     pub augment: Augment,
+    /// Weight of SmoothL1(t̂, e^{−τ}) on pairs whose optical depth τ is on disk
+    /// (`aerosol/optical_depth/`, from `synth`/`fog --write-optical-depth`); physics
+    /// output only (absent: 0).
+    #[serde(default)]
+    pub transmission_weight: f64,
 }
 
 impl Default for TrainConfig {
@@ -269,6 +279,7 @@ impl Default for TrainConfig {
             lr: 1e-3,
             seed: 0,
             augment: Augment::default(),
+            transmission_weight: 0.5,
         }
     }
 }
@@ -377,6 +388,8 @@ struct Pair {
     target: Vec<u8>,
     /// The hazy frame's dark-channel airlight.
     air: [f32; 3],
+    /// The true transmission e^{−τ} quantised to u8, where the optical depth is on disk.
+    trans: Option<Vec<u8>>,
 }
 
 /// One camera response drawn for a crop: per-channel gain, then the tone exponent.
@@ -451,10 +464,11 @@ fn crops(
     cfg: &TrainConfig,
     rng: &mut impl rand::Rng,
     dev: &Device,
-) -> (Tensor<4>, Tensor<4>, Tensor<4>, Tensor<4>) {
+) -> Crops {
     let (b, c) = (cfg.batch, cfg.crop);
     let a = &cfg.augment;
     let mut air = Vec::with_capacity(b * 3);
+    let (mut tr, mut tw) = (Vec::with_capacity(b * c * c), Vec::with_capacity(b));
     let (mut x, mut y, mut m) = (
         Vec::with_capacity(b * 3 * c * c),
         Vec::with_capacity(b * 3 * c * c),
@@ -505,12 +519,40 @@ fn crops(
         for v in 0..c {
             for u in 0..c {
                 m.push(area_sample(&p.target, p.w, 1, 0, geo, u, v, flip));
+                tr.push(
+                    p.trans
+                        .as_ref()
+                        .map_or(1.0, |t| area_sample(t, p.w, 1, 0, geo, u, v, flip)),
+                );
             }
         }
+        tw.push(if p.trans.is_some() { 1.0f32 } else { 0.0 });
     }
     let t = |v: Vec<f32>, ch: usize| Tensor::<4>::from_data(TensorData::new(v, [b, ch, c, c]), dev);
     let air = Tensor::<4>::from_data(TensorData::new(air, [b, 3, 1, 1]), dev);
-    (t(x, 3), t(y, 3), t(m, 1), air)
+    let has_t = tw.iter().any(|w| *w > 0.0);
+    Crops {
+        hazy: t(x, 3),
+        clean: t(y, 3),
+        target: t(m, 1),
+        airlight: air,
+        transmission: has_t.then(|| {
+            (
+                t(tr, 1),
+                Tensor::<4>::from_data(TensorData::new(tw, [b, 1, 1, 1]), dev),
+            )
+        }),
+    }
+}
+
+/// One training batch.
+struct Crops {
+    hazy: Tensor<4>,
+    clean: Tensor<4>,
+    target: Tensor<4>,
+    airlight: Tensor<4>,
+    /// True transmission and a per-crop weight (1 where the pair has it), when any has.
+    transmission: Option<(Tensor<4>, Tensor<4>)>,
 }
 
 /// The clean/aerosol pairs of one split of a dataset, at least `crop` px on each side.
@@ -536,10 +578,35 @@ fn load_pairs(ds: &crate::dataset::Dataset, split: &str, crop: usize) -> crate::
             .collect();
         let unit: Vec<f32> = hazy.data().iter().map(|v| f32::from(*v) / 255.0).collect();
         let air = super::priors::dark_channel_airlight(&unit, hazy.width(), hazy.height());
+        let tau_path = f
+            .scene
+            .dir
+            .join("aerosol")
+            .join("optical_depth")
+            .join(format!("{:06}.exr", f.im_id));
+        let trans = if tau_path.exists() {
+            let tau = crate::io::exr::read_float_map(&tau_path)?;
+            if tau.size() != hazy.size() {
+                return Err(crate::Error::invalid(
+                    &tau_path,
+                    "size",
+                    format!("optical depth is {}, the frame {}", tau.size(), hazy.size()),
+                ));
+            }
+            Some(
+                tau.data()
+                    .iter()
+                    .map(|t| ((-t.max(0.0)).exp() * 255.0).round() as u8)
+                    .collect(),
+            )
+        } else {
+            None
+        };
         pairs.push(Pair {
             w: hazy.width(),
             h: hazy.height(),
             air,
+            trans,
             hazy: hazy.into_vec(),
             clean: clean.into_vec(),
             target,
@@ -582,6 +649,12 @@ pub fn train(
     cfg.augment
         .check()
         .map_err(|m| crate::Error::Usage(format!("augmentation {m}")))?;
+    if !(cfg.transmission_weight.is_finite() && cfg.transmission_weight >= 0.0) {
+        return Err(crate::Error::Usage(format!(
+            "--transmission-weight: expected a number ≥ 0, got {}",
+            cfg.transmission_weight
+        )));
+    }
     if sources.is_empty() {
         return Err(crate::Error::Usage("--dataset: no dataset given".into()));
     }
@@ -630,10 +703,17 @@ pub fn train(
     for epoch in 0..cfg.epochs {
         let mut total = 0.0;
         for _ in 0..cfg.steps_per_epoch {
-            let (x, y, m, air) = crops(&data, cfg, &mut rng, &dev);
-            let o = net.forward(x, Some(air));
-            let loss = loss_fn.forward(o.restored, y).mean()
-                + loss_fn.forward(o.attention, m).mean() * 0.3;
+            let cr = crops(&data, cfg, &mut rng, &dev);
+            let o = net.forward(cr.hazy, Some(cr.airlight));
+            let mut loss = loss_fn.forward(o.restored, cr.clean).mean()
+                + loss_fn.forward(o.attention, cr.target).mean() * 0.3;
+            if let (Some(t_hat), Some((t_true, wt))) = (o.transmission, cr.transmission) {
+                if cfg.transmission_weight > 0.0 {
+                    let [bb, _, hh, ww] = t_hat.dims();
+                    let l = loss_fn.forward(t_hat, t_true) * wt.expand([bb, 1, hh, ww]);
+                    loss = loss + l.mean() * cfg.transmission_weight;
+                }
+            }
             total += f64::from(loss.clone().into_scalar::<f32>());
             let grads = GradientsParams::from_grads(loss.backward(), &net);
             net = optim.step(cfg.lr, net, grads);
@@ -941,6 +1021,7 @@ mod tests {
             clean: img.clone(),
             target: (0..w * h).map(|i| (i % 256) as u8).collect(),
             air: [0.9; 3],
+            trans: None,
         };
         let mut cfg = TrainConfig {
             batch: 1,
@@ -949,7 +1030,9 @@ mod tests {
             ..TrainConfig::default()
         };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
-        let (x, y, _, _) = crops(&[vec![pair()]], &cfg, &mut rng, &dev);
+        let cr = crops(&[vec![pair()]], &cfg, &mut rng, &dev);
+        let (x, y) = (cr.hazy, cr.clean);
+        assert!(cr.transmission.is_none());
         let xs: Vec<f32> = x.into_data().convert::<f32>().try_into_vec().unwrap();
         let ys: Vec<f32> = y.into_data().convert::<f32>().try_into_vec().unwrap();
         assert_eq!(xs, ys);
@@ -974,8 +1057,9 @@ mod tests {
         };
         for s in 0..5 {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s);
-            let (x, y, m, air) = crops(&[vec![pair()]], &cfg, &mut rng, &dev);
-            assert_eq!(air.dims(), [1, 3, 1, 1]);
+            let cr = crops(&[vec![pair()]], &cfg, &mut rng, &dev);
+            let (x, y, m) = (cr.hazy, cr.clean, cr.target);
+            assert_eq!(cr.airlight.dims(), [1, 3, 1, 1]);
             let xs: Vec<f32> = x.into_data().convert::<f32>().try_into_vec().unwrap();
             let ys: Vec<f32> = y.into_data().convert::<f32>().try_into_vec().unwrap();
             assert_eq!(xs, ys);

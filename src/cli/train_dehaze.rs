@@ -42,6 +42,10 @@ pub struct Args {
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Weight of the transmission loss SmoothL1(t̂, e^{−τ}) on pairs whose optical depth
+    /// is on disk (`synth`/`fog --write-optical-depth`); 0 turns it off.
+    #[arg(long, default_value_t = TrainConfig::default().transmission_weight)]
+    transmission_weight: f64,
     /// Train without augmentation (one camera response, full-resolution crops only).
     #[arg(long)]
     no_augment: bool,
@@ -90,6 +94,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         lr: args.lr,
         seed: args.seed,
         augment,
+        transmission_weight: args.transmission_weight,
     };
     let t0 = std::time::Instant::now();
     let info = train(

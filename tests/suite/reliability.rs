@@ -373,3 +373,101 @@ fn train_dehaze_then_dehaze_with_the_network() {
         &["config.json"],
     );
 }
+
+#[test]
+fn train_dehaze_learns_from_several_datasets_and_their_optical_depth() {
+    let t = tempfile::tempdir().unwrap();
+    let (a, b) = (t.path().join("a"), t.path().join("b"));
+    for (d, extra) in [(&a, "--write-optical-depth"), (&b, "-q")] {
+        ra6d(&[
+            "-q",
+            "synth",
+            "--out",
+            s(d),
+            "--objects",
+            "glue",
+            "--frames",
+            "1",
+            "--size",
+            "160x120",
+            extra,
+        ])
+        .expect_code(0);
+    }
+    let m = t.path().join("model");
+    let train = |extra: &[&str]| {
+        let mut args = vec![
+            "train-dehaze",
+            "--dataset",
+            s(&a),
+            "--dataset",
+            s(&b),
+            "--split",
+            "test",
+            "--epochs",
+            "1",
+            "--steps",
+            "2",
+            "--batch",
+            "2",
+            "--crop",
+            "32",
+            "--out",
+            s(&m),
+        ];
+        args.extend_from_slice(extra);
+        ra6d(&args)
+    };
+    train(&[]).expect_code(0);
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(m.join("config.json")).unwrap()).unwrap();
+    // both datasets, the physics output with the dark channel's airlight, augmentation on
+    let data = info["data"].as_str().unwrap();
+    assert!(data.contains(s(&a)) && data.contains(s(&b)), "{data}");
+    assert_eq!(info["net"]["output"], "physics");
+    assert_eq!(info["net"]["airlight"], "dark-channel");
+    assert_eq!(info["train"]["transmission_weight"], 0.5);
+    assert_eq!(info["train"]["augment"]["min_scale"], 0.25);
+    // the optical depth is read: a wrong-sized one is an error naming it
+    let tau = a.join("test/000011/aerosol/optical_depth/000000.exr");
+    let small =
+        ra6d::image::FloatMap::from_vec(ra6d::image::ImageSize::new(8, 8), vec![0.5; 64]).unwrap();
+    ra6d::io::exr::write_float_map(&tau, &small).unwrap();
+    expect_error(
+        &[
+            "train-dehaze",
+            "--dataset",
+            s(&a),
+            "--split",
+            "test",
+            "--epochs",
+            "1",
+            "--steps",
+            "1",
+            "--crop",
+            "32",
+            "--out",
+            s(&m),
+        ],
+        &["optical_depth/000000.exr", "size"],
+    );
+    // one split per dataset, or one for all
+    expect_error(
+        &[
+            "train-dehaze",
+            "--dataset",
+            s(&a),
+            "--dataset",
+            s(&b),
+            "--split",
+            "test",
+            "--split",
+            "test",
+            "--split",
+            "train",
+            "--out",
+            s(&m),
+        ],
+        &["--split"],
+    );
+}
