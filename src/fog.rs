@@ -508,6 +508,7 @@ pub fn run(cfg: &FogConfig, progress: &dyn Progress) -> Result<FogReport> {
         out_scene: PathBuf,
         im: u32,
         camera: bop::CameraEntry,
+        k: Intrinsics,
         focus: Option<Vector3<f64>>,
     }
     let mut jobs = Vec::new();
@@ -534,7 +535,7 @@ pub fn run(cfg: &FogConfig, progress: &dyn Progress) -> Result<FogReport> {
                 if !cfg.shard.keeps(k - 1) {
                     continue;
                 }
-                camera
+                let k = camera
                     .intrinsics()
                     .map_err(|m| Error::invalid(scene.camera_path(), format!("{im}/cam_K"), m))?;
                 let ts: Vec<Vector3<f64>> = gt
@@ -549,6 +550,7 @@ pub fn run(cfg: &FogConfig, progress: &dyn Progress) -> Result<FogReport> {
                     out_scene: out_scene.clone(),
                     im,
                     camera,
+                    k,
                     focus,
                 });
             }
@@ -620,10 +622,6 @@ pub fn run(cfg: &FogConfig, progress: &dyn Progress) -> Result<FogReport> {
                     format!("depth is {}, the RGB frame {}", depth.size(), rgb.size()),
                 ));
             }
-            let k = j
-                .camera
-                .intrinsics()
-                .map_err(|m| Error::invalid(j.scene.camera_path(), "cam_K", m))?;
             let mm: Vec<f32> = depth
                 .raw
                 .data()
@@ -631,7 +629,7 @@ pub fn run(cfg: &FogConfig, progress: &dyn Progress) -> Result<FogReport> {
                 .map(|r| (f64::from(*r) * j.camera.depth_scale) as f32)
                 .collect();
             let seed = frame_seed(cfg.seed, &j.split, j.scene.id, j.im);
-            let out = fog_frame(&rgb, &mm, &k, j.focus, &cfg.params, seed);
+            let out = fog_frame(&rgb, &mm, &j.k, j.focus, &cfg.params, seed);
             png::write_rgb(&out_rgb, &out.rgb)?;
             let raw: Vec<u16> = out
                 .depth_mm

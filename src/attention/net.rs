@@ -576,8 +576,7 @@ fn load_pairs(ds: &crate::dataset::Dataset, split: &str, crop: usize) -> crate::
             .iter()
             .map(|v| (v * 255.0).round() as u8)
             .collect();
-        let unit: Vec<f32> = hazy.data().iter().map(|v| f32::from(*v) / 255.0).collect();
-        let air = super::priors::dark_channel_airlight(&unit, hazy.width(), hazy.height());
+        let air = super::priors::dark_channel_airlight(&hazy);
         let tau_path = f
             .scene
             .dir
@@ -802,8 +801,7 @@ impl Dehazer {
         let air = (self.info.net.output == Output::Physics
             && self.info.net.airlight == Airlight::DarkChannel)
             .then(|| {
-                let unit: Vec<f32> = img.data().iter().map(|v| f32::from(*v) / 255.0).collect();
-                let a = super::priors::dark_channel_airlight(&unit, w, h);
+                let a = super::priors::dark_channel_airlight(img);
                 Tensor::<4>::from_data(TensorData::new(a.to_vec(), [1, 3, 1, 1]), &self.dev)
             });
         let o = self.net.forward(t, air);

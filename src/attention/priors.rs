@@ -140,11 +140,11 @@ pub fn dcp_transmission(img: &RgbImage, p: &DcpParams) -> (Vec<f32>, [f32; 3]) {
 }
 
 /// The airlight by the dark channel prior's rule (He et al.): among the brightest 0.1 % of
-/// the dark channel (15×15 patches), the brightest pixel; values in [0, 1]. Interleaved
-/// RGB in [0, 1], `w`×`h`.
-pub fn dark_channel_airlight(rgb: &[f32], w: usize, h: usize) -> [f32; 3] {
+/// the dark channel (15×15 patches), the brightest pixel; values in [0, 1].
+pub fn dark_channel_airlight(img: &RgbImage) -> [f32; 3] {
     let p = DcpParams::default();
-    let px: Vec<[f32; 3]> = rgb.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let (w, h) = (img.width(), img.height());
+    let px = to_unit(img);
     let min_rgb: Vec<f32> = px.iter().map(|q| q[0].min(q[1]).min(q[2])).collect();
     let dark = min_filter(&min_rgb, w, h, p.patch / 2);
     airlight(&px, &dark, p.top_fraction)

@@ -67,32 +67,26 @@ impl Default for AppearanceRanges {
 impl AppearanceRanges {
     /// Checks every range; the error names the field.
     pub fn check(&self) -> Result<(), String> {
+        // (name, range, the smallest allowed value, whether lo must exceed it)
         let fields = [
-            ("light_intensity", self.light_intensity, true),
-            ("ambient", self.ambient, false),
-            ("warmth", self.warmth, false),
-            ("tint", self.tint, false),
-            ("object_albedo", self.object_albedo, true),
-            ("background_albedo", self.background_albedo, true),
-            ("saturation", self.saturation, false),
-            ("exposure_target", self.exposure_target, true),
-            ("gamma", self.gamma, true),
-            ("gain", self.gain, false),
+            ("light_intensity", self.light_intensity, 0.0, true),
+            ("ambient", self.ambient, 0.0, false),
+            ("warmth", self.warmth, -1.0, false),
+            ("tint", self.tint, -1.0, false),
+            ("object_albedo", self.object_albedo, 0.0, true),
+            ("background_albedo", self.background_albedo, 0.0, true),
+            ("saturation", self.saturation, 0.0, false),
+            ("exposure_target", self.exposure_target, 0.0, true),
+            ("gamma", self.gamma, 0.0, true),
+            ("gain", self.gain, 0.0, false),
         ];
-        for (name, [lo, hi], positive) in fields {
+        for (name, [lo, hi], min, strict) in fields {
             if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
                 return Err(format!(
                     "{name}: expected [lo, hi] with lo ≤ hi, got [{lo}, {hi}]"
                 ));
             }
-            if (positive && lo <= 0.0)
-                || lo
-                    < if name == "warmth" || name == "tint" {
-                        -1.0
-                    } else {
-                        0.0
-                    }
-            {
+            if lo < min || (strict && lo == min) {
                 return Err(format!("{name}: range [{lo}, {hi}] out of bounds"));
             }
         }
