@@ -79,6 +79,7 @@ fn setup(n: usize, metric: Metric) -> (BTreeMap<u32, ObjectModel>, Vec<GtInstanc
             obj_id: 1,
             gt_index: 0,
             pose: gt,
+            visib_fract: None,
         });
         ests.push(Estimate {
             scene_id,

@@ -53,9 +53,22 @@ pub struct Args {
     /// Replace estimated rotations that are not orthonormal by the nearest rotation.
     #[arg(long)]
     fix_rotations: bool,
+    /// Score only GT instances with at least this visible fraction (scene_gt_info.json),
+    /// as BOP's test targets do; estimates of the others are ignored. Unused where the
+    /// dataset has BOP's test_targets_bop19.json and the split is a test split: that file
+    /// says which instances are scored.
+    #[arg(long, default_value_t = 0.1, value_parser = fraction)]
+    min_visib: f64,
     /// Output format of the summary.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
+}
+
+fn fraction(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        _ => Err(format!("expected a number in [0, 1], got {s}")),
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -135,7 +148,16 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             both_metrics: args.errors.is_some(),
         },
     };
-    let gts = eval::load_ground_truth(&ds, &args.split, &objects)?;
+    let all = eval::load_ground_truth(&ds, &args.split, &objects)?;
+    let targets = eval::select_targets(&ds.root, &args.split, all, args.min_visib)?;
+    if !targets.ignored.is_empty() {
+        ui.detail(format!(
+            "{} GT instance(s) left out ({})",
+            targets.ignored.len(),
+            targets.rule
+        ));
+    }
+    let gts = &targets.scored;
     for id in &objects {
         if args.objects.is_some() && !gts.iter().any(|g| g.obj_id == *id) {
             ui.warn(format!(
@@ -167,7 +189,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     for (path, estimates, meta) in inputs {
         let name = path.display().to_string();
         let bar = ui.progress();
-        let s = eval::score(&models, &gts, &estimates, &req, &name, meta, &bar);
+        let s = eval::score(&models, &targets, &estimates, &req, &name, meta, &bar);
         if s.unmatched > 0 {
             ui.warn(format!(
                 "{name}: {} estimate(s) for images or objects without GT in split {} were ignored",

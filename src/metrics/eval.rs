@@ -43,6 +43,8 @@ pub struct GtInstance {
     pub gt_index: usize,
     /// GT pose.
     pub pose: Pose,
+    /// Visible fraction from `scene_gt_info.json`, when the scene has one.
+    pub visib_fract: Option<f64>,
 }
 
 /// Scoring options.
@@ -176,6 +178,12 @@ pub struct EvalSummary {
     pub split: String,
     /// Threshold as a fraction of the diameter.
     pub threshold: f64,
+    /// Which GT instances were scored: `visib_fract >= X` or BOP's targets file.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub targets: String,
+    /// GT instances of the scored objects left out by that rule.
+    #[serde(default)]
+    pub ignored_instances: usize,
     /// Per-object rows, in the order asked for.
     pub objects: Vec<ObjectSummary>,
     /// Mean of the objects' accuracies, in [0, 1].
@@ -375,6 +383,7 @@ mod tests {
                 obj_id: 6,
                 gt_index: 0,
                 pose: shifted(0.0),
+                visib_fract: None,
             })
             .collect();
         // image 0: best-scoring estimate is 5 mm off (correct), a worse-scoring one is exact
@@ -399,6 +408,73 @@ mod tests {
         assert!((mean - 1.0 / 3.0).abs() < 1e-12);
     }
 
+    fn inst(im: u32, k: usize, visib: Option<f64>) -> GtInstance {
+        GtInstance {
+            scene_id: 1,
+            im_id: im,
+            obj_id: 6,
+            gt_index: k,
+            pose: shifted(300.0 * k as f64),
+            visib_fract: visib,
+        }
+    }
+
+    #[test]
+    fn targets_by_visible_fraction_and_by_bop_targets_file() {
+        let gts = vec![
+            inst(0, 0, Some(0.05)),
+            inst(0, 1, Some(0.1)),
+            inst(1, 0, None),
+            inst(2, 0, Some(0.6)),
+            inst(2, 1, Some(0.9)),
+        ];
+        let dir = tempfile::tempdir().unwrap();
+        let t = select_targets(dir.path(), "test", gts.clone(), 0.1).unwrap();
+        let keys = |v: &[GtInstance]| -> Vec<(u32, usize)> {
+            v.iter().map(|g| (g.im_id, g.gt_index)).collect()
+        };
+        // 0.1 itself is kept (>=), no visible fraction is kept
+        assert_eq!(keys(&t.scored), [(0, 1), (1, 0), (2, 0), (2, 1)]);
+        assert_eq!(keys(&t.ignored), [(0, 0)]);
+        assert_eq!(t.rule, "visib_fract >= 0.1");
+        // an estimate of the left-out instance is neither scored nor "unmatched"
+        let objs = object();
+        let req = EvalRequest {
+            split: "test".into(),
+            objects: vec![6],
+            symmetric: Vec::new(),
+            model_points: None,
+            seed: 0,
+            config: EvalConfig::default(),
+        };
+        let only_low = select_targets(dir.path(), "test", vec![gts[0].clone()], 0.5).unwrap();
+        let fs = score(
+            &objs,
+            &only_low,
+            &[est(0, 1.0, 0.0)],
+            &req,
+            "p.csv",
+            None,
+            &crate::progress::NoProgress,
+        );
+        assert_eq!((fs.rows.len(), fs.unmatched), (0, 0));
+        assert_eq!(fs.summary.ignored_instances, 1);
+        // BOP's file: image 2 scores its one most visible instance, image 0 none
+        std::fs::write(
+            dir.path().join(TEST_TARGETS_FILE),
+            r#"[{"im_id": 2, "inst_count": 1, "obj_id": 6, "scene_id": 1},
+                {"im_id": 1, "inst_count": 1, "obj_id": 6, "scene_id": 1}]"#,
+        )
+        .unwrap();
+        let t = select_targets(dir.path(), "test", gts.clone(), 0.1).unwrap();
+        assert_eq!(keys(&t.scored), [(1, 0), (2, 1)]);
+        assert_eq!(t.ignored.len(), 3);
+        assert_eq!(t.rule, TEST_TARGETS_FILE);
+        // a split that is not a test split does not read it
+        let t = select_targets(dir.path(), "val", gts, 0.1).unwrap();
+        assert_eq!(t.scored.len(), 4);
+    }
+
     #[test]
     fn two_instances_take_their_best_estimates() {
         let objs = object();
@@ -409,6 +485,7 @@ mod tests {
                 obj_id: 6,
                 gt_index: 0,
                 pose: shifted(0.0),
+                visib_fract: None,
             },
             GtInstance {
                 scene_id: 1,
@@ -416,6 +493,7 @@ mod tests {
                 obj_id: 6,
                 gt_index: 1,
                 pose: shifted(300.0),
+                visib_fract: None,
             },
         ];
         let ests = vec![est(0, 0.9, 302.0), est(0, 0.8, 1.0)];
@@ -491,7 +569,8 @@ pub fn load_objects(
         .collect()
 }
 
-/// Reads every `scene_gt.json` of the split: the GT instances of the given objects.
+/// Reads every `scene_gt.json` of the split: the GT instances of the given objects, with
+/// their visible fraction where the scene has a `scene_gt_info.json`.
 pub fn load_ground_truth(
     ds: &crate::dataset::Dataset,
     split: &str,
@@ -500,7 +579,30 @@ pub fn load_ground_truth(
     let mut out = Vec::new();
     for scene in ds.scenes(split)? {
         let gt = crate::dataset::bop::read_scene_gt(&scene.gt_path())?;
+        let info_path = scene.gt_info_path();
+        let info = if info_path.exists() {
+            Some(crate::dataset::bop::read_scene_gt_info(&info_path)?)
+        } else {
+            None
+        };
         for (im_id, list) in gt {
+            let infos = match &info {
+                Some(m) => match m.get(&im_id) {
+                    Some(v) if v.len() == list.len() => Some(v),
+                    found => {
+                        return Err(crate::Error::invalid(
+                            &info_path,
+                            format!("image {im_id}"),
+                            format!(
+                                "{} entries for the {} instances of scene_gt.json",
+                                found.map_or(0, Vec::len),
+                                list.len()
+                            ),
+                        ))
+                    }
+                },
+                None => None,
+            };
             for (k, g) in list.iter().enumerate() {
                 if objects.contains(&g.obj_id) {
                     out.push(GtInstance {
@@ -509,12 +611,95 @@ pub fn load_ground_truth(
                         obj_id: g.obj_id,
                         gt_index: k,
                         pose: g.pose(),
+                        visib_fract: infos.and_then(|v| v[k].visib_fract),
                     });
                 }
             }
         }
     }
     Ok(out)
+}
+
+/// BOP's file of test targets (BOP 2019 onwards), at the dataset's root.
+pub const TEST_TARGETS_FILE: &str = "test_targets_bop19.json";
+
+/// One entry of [`TEST_TARGETS_FILE`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TestTarget {
+    /// Scene id.
+    pub scene_id: u32,
+    /// Image id.
+    pub im_id: u32,
+    /// Object id.
+    pub obj_id: u32,
+    /// Instances of the object to score in the image.
+    pub inst_count: usize,
+}
+
+/// The GT instances to score and those left out.
+#[derive(Debug, Clone)]
+pub struct Targets {
+    /// Instances scored.
+    pub scored: Vec<GtInstance>,
+    /// Instances left out (too little visible, or not in the targets file).
+    pub ignored: Vec<GtInstance>,
+    /// The rule applied, for people and for the JSON summary.
+    pub rule: String,
+}
+
+/// Chooses the instances to score as BOP does. With a [`TEST_TARGETS_FILE`] at
+/// `ds_root` and a split whose name starts with `test`: the listed (scene, image,
+/// object)s, each its `inst_count` most visible instances. Otherwise: instances with
+/// `visib_fract >= min_visib` (BOP's test targets use 0.1); an instance without a
+/// visible fraction (no `scene_gt_info.json`) is scored.
+pub fn select_targets(
+    ds_root: &std::path::Path,
+    split: &str,
+    gts: Vec<GtInstance>,
+    min_visib: f64,
+) -> crate::Result<Targets> {
+    let file = ds_root.join(TEST_TARGETS_FILE);
+    if split.starts_with("test") && file.exists() {
+        let list: Vec<TestTarget> = crate::dataset::bop::read_json(&file)?;
+        let want: HashMap<Key, usize> = list
+            .iter()
+            .map(|t| ((t.scene_id, t.im_id, t.obj_id), t.inst_count))
+            .collect();
+        let mut groups: BTreeMap<Key, Vec<GtInstance>> = BTreeMap::new();
+        for g in gts {
+            groups
+                .entry((g.scene_id, g.im_id, g.obj_id))
+                .or_default()
+                .push(g);
+        }
+        let (mut scored, mut ignored) = (Vec::new(), Vec::new());
+        for (key, mut v) in groups {
+            let n = want.get(&key).copied().unwrap_or(0);
+            // most visible first; ties (and no visible fraction) keep GT order
+            v.sort_by(|a, b| {
+                b.visib_fract
+                    .unwrap_or(1.0)
+                    .total_cmp(&a.visib_fract.unwrap_or(1.0))
+            });
+            let rest = v.split_off(n.min(v.len()));
+            scored.extend(v);
+            ignored.extend(rest);
+        }
+        scored.sort_by_key(|g| (g.scene_id, g.im_id, g.obj_id, g.gt_index));
+        return Ok(Targets {
+            scored,
+            ignored,
+            rule: TEST_TARGETS_FILE.to_string(),
+        });
+    }
+    let (scored, ignored) = gts
+        .into_iter()
+        .partition(|g| g.visib_fract.is_none_or(|v| v >= min_visib));
+    Ok(Targets {
+        scored,
+        ignored,
+        rule: format!("visib_fract >= {min_visib}"),
+    })
 }
 
 /// The outcome of scoring one predictions file.
@@ -532,13 +717,14 @@ pub struct FileScore {
 /// split are left out of the summary).
 pub fn score(
     objects: &BTreeMap<u32, ObjectModel>,
-    gts: &[GtInstance],
+    targets: &Targets,
     estimates: &[Estimate],
     req: &EvalRequest,
     predictions: &str,
     metadata: Option<serde_json::Map<String, serde_json::Value>>,
     progress: &dyn Progress,
 ) -> FileScore {
+    let gts = &targets.scored;
     let rows = evaluate(objects, gts, estimates, &req.config, progress);
     let present: Vec<u32> = req
         .objects
@@ -547,8 +733,10 @@ pub fn score(
         .filter(|id| gts.iter().any(|g| g.obj_id == *id))
         .collect();
     let (objs, mean) = summarize(objects, &present, &rows);
+    // estimates of instances left out are ignored, as BOP does, not "unmatched"
     let gt_keys: std::collections::HashSet<Key> = gts
         .iter()
+        .chain(&targets.ignored)
         .map(|g| (g.scene_id, g.im_id, g.obj_id))
         .collect();
     let unmatched = estimates
@@ -562,6 +750,8 @@ pub fn score(
             predictions: predictions.to_string(),
             split: req.split.clone(),
             threshold: req.config.threshold,
+            targets: targets.rule.clone(),
+            ignored_instances: targets.ignored.len(),
             objects: objs,
             mean_accuracy: mean,
             metadata,

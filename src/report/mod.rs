@@ -422,6 +422,8 @@ mod tests {
             predictions: format!("{method}.csv"),
             split: "test".into(),
             threshold: 0.1,
+            targets: String::new(),
+            ignored_instances: 0,
             objects,
             mean_accuracy: mean,
             metadata: meta.as_object().cloned(),

@@ -258,6 +258,19 @@ struct FramePaths {
     record: PathBuf,
 }
 
+impl FramePaths {
+    /// The visible mask of the frame's `k`-th GT instance (0: the target).
+    fn other_mask(&self, k: usize) -> PathBuf {
+        let name = self
+            .mask
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default()
+            .replace("_000000.png", &format!("_{k:06}.png"));
+        self.mask.with_file_name(name)
+    }
+}
+
 fn frame_paths(scene: &Path, im: u32) -> FramePaths {
     let f = format!("{im:06}");
     FramePaths {
@@ -325,12 +338,28 @@ pub struct RenderedFrame {
     pub mask_visib: GrayImage,
     /// Full (unoccluded) silhouette of the target.
     pub mask_full: GrayImage,
+    /// The other target objects placed as distractors whose silhouette reaches the
+    /// image, in placing order: annotated like the target (BOP annotates every instance
+    /// of a dataset object).
+    pub others: Vec<OtherInstance>,
     /// Optical depth per pixel.
     pub tau: Vec<f32>,
     /// True camera z per pixel (mm, 0 = nothing).
     pub true_depth: Vec<f32>,
     /// Aerosol level of the frame (after the global multiplier).
     pub level: f64,
+}
+
+/// Another target object in a frame, annotated like the scene's target.
+pub struct OtherInstance {
+    /// Object id.
+    pub obj_id: u32,
+    /// Model → camera.
+    pub pose: crate::geometry::Pose,
+    /// Visible mask.
+    pub mask_visib: GrayImage,
+    /// Full (unoccluded) silhouette.
+    pub mask_full: GrayImage,
 }
 
 /// Renders one frame (clean and aerosol) in memory.
@@ -488,6 +517,30 @@ pub fn render_frame(
     };
     let mask_visib = mask(&|i| g.instance[i] == 1);
     let mask_full = mask(&|i| full.instance[i] == 1);
+    let others: Vec<OtherInstance> = frame
+        .placed
+        .iter()
+        .enumerate()
+        .filter_map(|(j, p)| match p.source {
+            Source::Other(i) => Some((j, i)),
+            _ => None,
+        })
+        .filter_map(|(j, i)| {
+            let alone = render::rasterize(&instances[j..=j], &k, size);
+            let id = instances[j].id;
+            let mask_full = mask(&|q| alone.instance[q] == id);
+            mask_full
+                .data()
+                .iter()
+                .any(|v| *v > 0)
+                .then(|| OtherInstance {
+                    obj_id: others[i].obj_id,
+                    pose: instances[j].pose,
+                    mask_visib: mask(&|q| g.instance[q] == id),
+                    mask_full,
+                })
+        })
+        .collect();
     RenderedFrame {
         frame,
         clean_rgb,
@@ -496,6 +549,7 @@ pub fn render_frame(
         aerosol_depth,
         mask_visib,
         mask_full,
+        others,
         tau: optical.tau,
         true_depth: g.depth,
         level,
@@ -525,47 +579,60 @@ fn bbox_of(mask: &GrayImage) -> Option<[i64; 4]> {
     })
 }
 
+/// The BOP GT-info entry of an instance from its visible and full masks.
+fn gt_info(mask_visib: &GrayImage, mask_full: &GrayImage, depth: &Image<u16, 1>) -> GtInfoEntry {
+    let count = |m: &GrayImage| m.data().iter().filter(|v| **v > 0).count() as u64;
+    let px_all = count(mask_full);
+    let px_visib = count(mask_visib);
+    let px_valid = mask_visib
+        .data()
+        .iter()
+        .zip(depth.data())
+        .filter(|(m, d)| **m > 0 && **d > 0)
+        .count() as u64;
+    GtInfoEntry {
+        bbox_obj: bbox_of(mask_full),
+        bbox_visib: bbox_of(mask_visib),
+        px_count_all: Some(px_all),
+        px_count_valid: Some(px_valid),
+        px_count_visib: Some(px_visib),
+        visib_fract: Some(if px_all == 0 {
+            0.0
+        } else {
+            px_visib as f64 / px_all as f64
+        }),
+        extra: Extra::new(),
+    }
+}
+
 fn write_frame(r: &RenderedFrame, p: &FramePaths, target: &Asset, with_tau: bool) -> Result<()> {
     png::write_rgb(&p.rgb[0], &r.clean_rgb)?;
     png::write_rgb(&p.rgb[1], &r.aerosol_rgb)?;
     png::write_depth(&p.depth[0], &DepthMap::new(r.clean_depth.clone(), 1.0))?;
     png::write_depth(&p.depth[1], &DepthMap::new(r.aerosol_depth.clone(), 1.0))?;
     png::write_gray(&p.mask, &r.mask_visib)?;
+    for (k, o) in r.others.iter().enumerate() {
+        png::write_gray(&p.other_mask(k + 1), &o.mask_visib)?;
+    }
     if with_tau {
         let map = crate::image::FloatMap::from_vec(r.mask_visib.size(), r.tau.clone())
             .map_err(|e| Error::invalid(&p.tau, "pixels", e.to_string()))?;
         exr::write_float_map(&p.tau, &map)?;
     }
-    let count = |m: &GrayImage| m.data().iter().filter(|v| **v > 0).count() as u64;
-    let px_all = count(&r.mask_full);
-    let px_visib = count(&r.mask_visib);
-    let px_valid = r
-        .mask_visib
-        .data()
-        .iter()
-        .zip(r.clean_depth.data())
-        .filter(|(m, d)| **m > 0 && **d > 0)
-        .count() as u64;
+    let mut gt = vec![GtEntry::new(target.obj_id, &r.frame.target_pose)];
+    let mut infos = vec![gt_info(&r.mask_visib, &r.mask_full, &r.clean_depth)];
+    for o in &r.others {
+        gt.push(GtEntry::new(o.obj_id, &o.pose));
+        infos.push(gt_info(&o.mask_visib, &o.mask_full, &r.clean_depth));
+    }
     let record = FrameRecord {
         camera: CameraEntry {
             cam_k: r.frame.k.to_cam_k().to_vec(),
             depth_scale: 1.0,
             extra: Extra::new(),
         },
-        gt: vec![GtEntry::new(target.obj_id, &r.frame.target_pose)],
-        gt_info: vec![GtInfoEntry {
-            bbox_obj: bbox_of(&r.mask_full),
-            bbox_visib: bbox_of(&r.mask_visib),
-            px_count_all: Some(px_all),
-            px_count_valid: Some(px_valid),
-            px_count_visib: Some(px_visib),
-            visib_fract: Some(if px_all == 0 {
-                0.0
-            } else {
-                px_visib as f64 / px_all as f64
-            }),
-            extra: Extra::new(),
-        }],
+        gt,
+        gt_info: infos,
         level: r.level,
     };
     let json = serde_json::to_vec(&record).map_err(|source| Error::Json {

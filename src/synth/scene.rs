@@ -185,7 +185,8 @@ fn stand(mesh: &Mesh, x: f64, y: f64, theta: f64) -> Pose {
 }
 
 /// Composes frame `im` of a scene: camera on the sphere cap, target turned on the table,
-/// background and (test) distractors.
+/// background and (test) distractors: primitives and the other target objects, each of
+/// those at most once.
 pub fn compose(
     kind: SplitKind,
     target: &Asset,
@@ -268,6 +269,8 @@ pub fn compose(
         material: MaterialKind::Matte,
     });
     let mut primitives = Vec::new();
+    // each other target object at most once per frame (BOP: one instance per object)
+    let mut unused: Vec<usize> = (0..others.len()).collect();
     if kind == SplitKind::Test {
         let n = 3 + d.index(4);
         let target_r = target
@@ -284,8 +287,8 @@ pub fn compose(
             let rad = target_r + d.uniform(40.0, 220.0);
             let (x, y) = (rad * ang.cos(), rad * ang.sin());
             let turn = d.uniform(0.0, std::f64::consts::TAU);
-            if !others.is_empty() && d.uniform(0.0, 1.0) < 0.35 {
-                let i = d.index(others.len());
+            if !unused.is_empty() && d.uniform(0.0, 1.0) < 0.35 {
+                let i = unused.remove(d.index(unused.len()));
                 placed.push(Placed {
                     source: Source::Other(i),
                     pose: stand(&others[i].mesh, x, y, turn),

@@ -127,6 +127,7 @@ fn json_summary_exact_bytes() {
     let diam = (1200f64).sqrt();
     let expected = format!(
         "{{\"schema_version\":1,\"predictions\":\"./predictions/p.csv\",\"split\":\"test\",\"threshold\":0.1,\
+\"targets\":\"visib_fract >= 0.1\",\"ignored_instances\":0,\
 \"objects\":[{{\"name\":\"disk\",\"obj_id\":2,\"metric\":\"adds\",\"n\":1,\"correct\":1,\"accuracy\":1.0,\"auc\":1.0,\"missing\":0,\"diameter_mm\":220.0}},\
 {{\"name\":\"cube\",\"obj_id\":1,\"metric\":\"add\",\"n\":3,\"correct\":1,\"accuracy\":0.3333333333333333,\"auc\":{cube_auc:?},\"missing\":1,\"diameter_mm\":{diam:?}}}],\
 \"mean_accuracy\":0.6666666666666666}}\n"

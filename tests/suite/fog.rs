@@ -118,20 +118,33 @@ fn fogged_real_dataset_runs_through_the_pipeline() {
         far < real.raw.data().len() / 200,
         "{far} readings pushed far"
     );
-    let std = |p: &Path| {
-        let img = ra6d::io::png::read_rgb(p).unwrap();
-        let y: Vec<f64> = img
-            .data()
-            .chunks(3)
-            .map(|c| 0.299 * f64::from(c[0]) + 0.587 * f64::from(c[1]) + 0.114 * f64::from(c[2]))
-            .collect();
-        let m = y.iter().sum::<f64>() / y.len() as f64;
-        (y.iter().map(|v| (v - m).powi(2)).sum::<f64>() / y.len() as f64).sqrt()
+    // local contrast (mean |horizontal luminance step|) over the test frames: the haze
+    // scales the scene's texture by t, the plume's own edges are smooth
+    let contrast = |half: &str| {
+        let mut sum = 0.0;
+        for scene in ["000006", "000016"] {
+            for im in ["000000", "000001"] {
+                let p = out.join(format!("test/{scene}/{half}/rgb/{im}.png"));
+                let img = ra6d::io::png::read_rgb(&p).unwrap();
+                let y: Vec<f64> = img
+                    .data()
+                    .chunks(3)
+                    .map(|c| {
+                        0.299 * f64::from(c[0]) + 0.587 * f64::from(c[1]) + 0.114 * f64::from(c[2])
+                    })
+                    .collect();
+                let w = img.width();
+                sum += y
+                    .chunks(w)
+                    .flat_map(|row| row.windows(2).map(|p| (p[1] - p[0]).abs()))
+                    .sum::<f64>()
+                    / y.len() as f64;
+            }
+        }
+        sum
     };
-    assert!(
-        std(&out.join(k).join("aerosol/rgb/000000.png"))
-            < std(&out.join(k).join("clean/rgb/000000.png"))
-    );
+    let (hazy, clean) = (contrast("aerosol"), contrast("clean"));
+    assert!(hazy < clean, "contrast {hazy} (aerosol) vs {clean} (clean)");
     // every other command runs on it
     ra6d(&[
         "dehaze",

@@ -191,6 +191,65 @@ fn ground_truth_is_exact() {
 }
 
 #[test]
+fn every_target_object_in_view_is_annotated_once() {
+    let params = AerosolParams::default();
+    let mut annotated = 0;
+    for name in ["cat", "ballvalve"] {
+        for im in 0..6 {
+            let r = frame(name, SplitKind::Test, im, &params);
+            let target = builtin_asset(name).unwrap().obj_id;
+            let mut ids: Vec<u32> = r.others.iter().map(|o| o.obj_id).collect();
+            ids.push(target);
+            let n = ids.len();
+            ids.sort_unstable();
+            ids.dedup();
+            assert_eq!(ids.len(), n, "{name} frame {im}: an object twice");
+            let mut owner = vec![0usize; SIZE.area()];
+            for (k, m) in std::iter::once(&r.mask_visib)
+                .chain(r.others.iter().map(|o| &o.mask_visib))
+                .enumerate()
+            {
+                for (i, v) in m.data().iter().enumerate() {
+                    if *v > 0 {
+                        assert_eq!(owner[i], 0, "{name} frame {im}: masks overlap");
+                        owner[i] = k + 1;
+                    }
+                }
+            }
+            for o in &r.others {
+                annotated += 1;
+                let asset = ["cat", "glue", "ballvalve", "globevalve"]
+                    .iter()
+                    .map(|n| builtin_asset(n).unwrap())
+                    .find(|a| a.obj_id == o.obj_id)
+                    .unwrap();
+                // the full silhouette is the posed mesh's, by an independent ray cast
+                let z = raycast(&asset.mesh, &o.pose, &r.frame.k, SIZE);
+                let (mut inter, mut uni) = (0usize, 0usize);
+                for (i, zi) in z.iter().enumerate() {
+                    let (m, g) = (o.mask_full.data()[i] > 0, *zi > 0.0);
+                    inter += usize::from(m && g);
+                    uni += usize::from(m || g);
+                    assert!(
+                        o.mask_visib.data()[i] == 0 || m,
+                        "visible pixel outside the silhouette"
+                    );
+                    // visible where nothing else is nearer
+                    if o.mask_visib.data()[i] > 0 {
+                        assert!((f64::from(r.true_depth[i]) - zi).abs() < 0.05);
+                    }
+                }
+                assert!(inter as f64 >= 0.99 * uni as f64, "silhouette IoU");
+            }
+        }
+    }
+    assert!(
+        annotated >= 3,
+        "only {annotated} other target instances in 12 frames"
+    );
+}
+
+#[test]
 fn aerosol_trends_over_optical_depth_bins() {
     let params = AerosolParams::default();
     let (mut taus, mut rows) = (Vec::new(), Vec::new());
