@@ -35,6 +35,26 @@ pub struct NetConfig {
     /// Where the physics output's airlight comes from (absent: `learned`).
     #[serde(default = "Airlight::learned")]
     pub airlight: Airlight,
+    /// What the physics output's transmission starts from (absent: `none`).
+    #[serde(default)]
+    pub transmission_prior: TransmissionPrior,
+}
+
+/// The physics output's transmission: learned outright, or as a correction to a
+/// classical estimate.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TransmissionPrior {
+    /// t̂ = 0.05 + 0.95·σ(head).
+    #[default]
+    None,
+    /// t̂ = 0.05 + 0.95·σ(logit((t_dcp − 0.05)/0.95) + head): the dark channel prior's
+    /// guided-filtered transmission (DCP's defaults, under the same airlight, t_dcp
+    /// clamped to [0.1, 0.999] as DCP's t0) corrected by the network. The head and the
+    /// residual start at zero, so that an untrained network is exactly DCP and training
+    /// learns where the prior fails (bright objects, sky, dense haze) instead of
+    /// re-learning haze removal from rendered images.
+    DarkChannel,
 }
 
 /// The airlight of the physics output.
@@ -85,8 +105,18 @@ impl Default for NetConfig {
             alpha: 0.25,
             output: Output::Physics,
             airlight: Airlight::DarkChannel,
+            transmission_prior: TransmissionPrior::DarkChannel,
         }
     }
+}
+
+/// A convolution whose weights and bias start at zero.
+fn zero_conv(cin: usize, cout: usize, k: usize, dev: &Device) -> Conv2d {
+    let p = k / 2;
+    Conv2dConfig::new([cin, cout], [k, k])
+        .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
+        .with_initializer(burn::nn::Initializer::Zeros)
+        .init(dev)
 }
 
 fn conv(cin: usize, cout: usize, k: usize, dilation: usize, stride: usize, dev: &Device) -> Conv2d {
@@ -168,6 +198,8 @@ impl DehazeNet {
     /// A freshly initialised network on `dev`.
     pub fn new(cfg: &NetConfig, dev: &Device) -> Self {
         let (a, r) = (cfg.attention_width, cfg.recon_width);
+        let prior = cfg.output == Output::Physics
+            && cfg.transmission_prior == TransmissionPrior::DarkChannel;
         let up = |cin: usize, cout: usize| {
             ConvTranspose2dConfig::new([cin, cout], [4, 4])
                 .with_stride([2, 2])
@@ -192,15 +224,33 @@ impl DehazeNet {
                 .collect(),
             r_up1: up(4 * r, 2 * r),
             r_up2: up(2 * r, r),
-            r_out: conv(r, 3, 3, 1, 1, dev),
-            r_trans: (cfg.output == Output::Physics).then(|| conv(r, 1, 3, 1, 1, dev)),
+            r_out: if prior {
+                zero_conv(r, 3, 3, dev)
+            } else {
+                conv(r, 3, 3, 1, 1, dev)
+            },
+            r_trans: (cfg.output == Output::Physics).then(|| {
+                if prior {
+                    zero_conv(r, 1, 3, dev)
+                } else {
+                    conv(r, 1, 3, 1, 1, dev)
+                }
+            }),
             r_air: (cfg.output == Output::Physics && cfg.airlight == Airlight::Learned)
                 .then(|| conv(4 * r, 3, 1, 1, 1, dev)),
         }
     }
 
     /// Runs the network on hazy images [B, 3, H, W] in [0, 1]; H and W divisible by 4.
-    pub fn forward(&self, x: Tensor<4>, airlight: Option<Tensor<4>>) -> NetOutput {
+    /// `airlight` [B, 3, 1, 1]: a dark-channel model's airlight (white when absent);
+    /// `prior` [B, 1, H, W]: a transmission-prior model's classical transmission (none:
+    /// 0.525, the middle of the range).
+    pub fn forward(
+        &self,
+        x: Tensor<4>,
+        airlight: Option<Tensor<4>>,
+        prior: Option<Tensor<4>>,
+    ) -> NetOutput {
         let [b, _, h, w] = x.dims();
         let mut y = relu(self.a_head.forward(x.clone()));
         for blk in &self.a_blocks {
@@ -223,7 +273,15 @@ impl DehazeNet {
         let mut transmission = None;
         let restored = match &self.r_trans {
             Some(tc) => {
-                let t = sigmoid(tc.forward(u2)) * 0.95 + 0.05;
+                let head = tc.forward(u2);
+                let head = match prior {
+                    Some(tp) => {
+                        let q = (tp.clamp(0.1, 0.999) - 0.05) / 0.95;
+                        head + (q.clone() / (q.neg() + 1.0)).log()
+                    }
+                    None => head,
+                };
+                let t = sigmoid(head) * 0.95 + 0.05;
                 transmission = Some(t.clone());
                 let a = match (&self.r_air, airlight) {
                     (Some(ac), _) => sigmoid(ac.forward(pooled)),
@@ -462,6 +520,7 @@ fn area_sample(
 fn crops(
     sources: &[Vec<Pair>],
     cfg: &TrainConfig,
+    with_prior: bool,
     rng: &mut impl rand::Rng,
     dev: &Device,
 ) -> Crops {
@@ -529,6 +588,25 @@ fn crops(
         tw.push(if p.trans.is_some() { 1.0f32 } else { 0.0 });
     }
     let t = |v: Vec<f32>, ch: usize| Tensor::<4>::from_data(TensorData::new(v, [b, ch, c, c]), dev);
+    let prior = with_prior.then(|| {
+        let plane = c * c;
+        let mut tp = Vec::with_capacity(b * plane);
+        for k in 0..b {
+            let xs = &x[k * 3 * plane..(k + 1) * 3 * plane];
+            let px: Vec<[f32; 3]> = (0..plane)
+                .map(|i| [xs[i], xs[plane + i], xs[2 * plane + i]])
+                .collect();
+            let a = [air[3 * k], air[3 * k + 1], air[3 * k + 2]];
+            tp.extend(super::priors::dcp_transmission_given(
+                &px,
+                c,
+                c,
+                a,
+                &super::priors::DcpParams::default(),
+            ));
+        }
+        t(tp, 1)
+    });
     let air = Tensor::<4>::from_data(TensorData::new(air, [b, 3, 1, 1]), dev);
     let has_t = tw.iter().any(|w| *w > 0.0);
     Crops {
@@ -536,6 +614,7 @@ fn crops(
         clean: t(y, 3),
         target: t(m, 1),
         airlight: air,
+        prior,
         transmission: has_t.then(|| {
             (
                 t(tr, 1),
@@ -551,6 +630,8 @@ struct Crops {
     clean: Tensor<4>,
     target: Tensor<4>,
     airlight: Tensor<4>,
+    /// The classical transmission of a transmission-prior model.
+    prior: Option<Tensor<4>>,
     /// True transmission and a per-crop weight (1 where the pair has it), when any has.
     transmission: Option<(Tensor<4>, Tensor<4>)>,
 }
@@ -687,6 +768,8 @@ pub fn train(
         }
     };
     let net_cfg = &net_cfg;
+    let with_prior = net_cfg.output == Output::Physics
+        && net_cfg.transmission_prior == TransmissionPrior::DarkChannel;
     let mut optim = AdamConfig::new().init();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
     let loss_fn = burn::nn::loss::SmoothL1LossConfig::new().init();
@@ -702,8 +785,8 @@ pub fn train(
     for epoch in 0..cfg.epochs {
         let mut total = 0.0;
         for _ in 0..cfg.steps_per_epoch {
-            let cr = crops(&data, cfg, &mut rng, &dev);
-            let o = net.forward(cr.hazy, Some(cr.airlight));
+            let cr = crops(&data, cfg, with_prior, &mut rng, &dev);
+            let o = net.forward(cr.hazy, Some(cr.airlight), cr.prior);
             let mut loss = loss_fn.forward(o.restored, cr.clean).mean()
                 + loss_fn.forward(o.attention, cr.target).mean() * 0.3;
             if let (Some(t_hat), Some((t_true, wt))) = (o.transmission, cr.transmission) {
@@ -798,13 +881,26 @@ impl Dehazer {
             }
         }
         let t = Tensor::<4>::from_data(TensorData::new(x, [1, 3, ph, pw]), &self.dev);
-        let air = (self.info.net.output == Output::Physics
-            && self.info.net.airlight == Airlight::DarkChannel)
+        let physics = self.info.net.output == Output::Physics;
+        let a = super::priors::dark_channel_airlight(img);
+        let air = (physics && self.info.net.airlight == Airlight::DarkChannel)
+            .then(|| Tensor::<4>::from_data(TensorData::new(a.to_vec(), [1, 3, 1, 1]), &self.dev));
+        let prior = (physics && self.info.net.transmission_prior == TransmissionPrior::DarkChannel)
             .then(|| {
-                let a = super::priors::dark_channel_airlight(img);
-                Tensor::<4>::from_data(TensorData::new(a.to_vec(), [1, 3, 1, 1]), &self.dev)
+                let tp = super::priors::dcp_transmission_given(
+                    &super::priors::to_unit(img),
+                    w,
+                    h,
+                    a,
+                    &super::priors::DcpParams::default(),
+                );
+                let padded: Vec<f32> = (0..ph)
+                    .flat_map(|v| (0..pw).map(move |u| (u.min(w - 1), v.min(h - 1))))
+                    .map(|(u, v)| tp[v * w + u])
+                    .collect();
+                Tensor::<4>::from_data(TensorData::new(padded, [1, 1, ph, pw]), &self.dev)
             });
-        let o = self.net.forward(t, air);
+        let o = self.net.forward(t, air, prior);
         let r: Vec<f32> = o
             .restored
             .into_data()
@@ -853,6 +949,7 @@ mod tests {
             alpha: 0.25,
             output: Output::Physics,
             airlight: Airlight::Learned,
+            transmission_prior: TransmissionPrior::None,
         }
     }
 
@@ -887,7 +984,7 @@ mod tests {
         let dev = Device::flex();
         let net = DehazeNet::new(&tiny(), &dev);
         let (x, _, _) = batch(&dev, 0);
-        let o = net.forward(x, None);
+        let o = net.forward(x, None, None);
         assert_eq!(o.restored.dims(), [2, 3, 16, 24]);
         assert_eq!(o.attention.dims(), [2, 1, 16, 24]);
         let m: Vec<f32> = o
@@ -913,7 +1010,7 @@ mod tests {
         // initial weights come from the device's global generator, which tests running in
         // parallel share: the bound leaves room for any draw
         for step in 0..100 {
-            let o = net.forward(x.clone(), None);
+            let o = net.forward(x.clone(), None, None);
             let loss = loss_fn.forward(o.restored, y.clone()).mean()
                 + loss_fn.forward(o.attention, m.clone()).mean() * 0.3;
             let l = f64::from(loss.clone().into_scalar::<f32>());
@@ -958,7 +1055,7 @@ mod tests {
             .try_into_vec()
             .unwrap();
         let j: Vec<f32> = net
-            .forward(x.clone(), None)
+            .forward(x.clone(), None, None)
             .restored
             .into_data()
             .convert::<f32>()
@@ -990,7 +1087,7 @@ mod tests {
             Tensor::<4>::from_data(TensorData::new(vec![0.7f32, 0.8, 0.9], [1, 3, 1, 1]), &dev)
                 .repeat_dim(0, 2);
         let j: Vec<f32> = dc
-            .forward(x, Some(given))
+            .forward(x, Some(given), None)
             .restored
             .into_data()
             .convert::<f32>()
@@ -1001,6 +1098,63 @@ mod tests {
             let a = [0.7f32, 0.8, 0.9][(i / plane) % 3];
             assert!((ji - ((xi - a) / t + a)).abs() < 1e-5);
         }
+    }
+
+    #[test]
+    fn an_untrained_prior_model_is_the_dark_channel_prior() {
+        // a hazy image: a smooth scene under a known transmission and airlight
+        let (w, h) = (36usize, 28usize);
+        let air = [0.85f32, 0.9, 0.95];
+        let mut img = crate::image::RgbImage::new(crate::image::ImageSize::new(w, h));
+        for v in 0..h {
+            for u in 0..w {
+                let t = 0.3 + 0.6 * u as f32 / (w - 1) as f32;
+                let j = [
+                    0.1 + 0.5 * ((u / 6 + v / 5) % 2) as f32,
+                    0.2 + 0.3 * v as f32 / h as f32,
+                    0.05,
+                ];
+                let p = img.pixel_mut(u, v);
+                for c in 0..3 {
+                    p[c] = ((j[c] * t + air[c] * (1.0 - t)) * 255.0).round() as u8;
+                }
+            }
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let dev = Device::flex();
+        let cfg = NetConfig {
+            airlight: Airlight::DarkChannel,
+            transmission_prior: TransmissionPrior::DarkChannel,
+            ..tiny()
+        };
+        let info = ModelInfo {
+            kind: "ra6d-dehaze-net".into(),
+            net: cfg.clone(),
+            train: TrainConfig::default(),
+            data: String::new(),
+            epochs_done: 0,
+            losses: Vec::new(),
+        };
+        let net = DehazeNet::new(&cfg, &dev);
+        crate::io::write_safetensors_atomic(&dir.path().join("model.safetensors"), &net).unwrap();
+        std::fs::write(
+            dir.path().join("config.json"),
+            serde_json::to_string(&info).unwrap(),
+        )
+        .unwrap();
+        let got = Dehazer::load(dir.path()).unwrap().run(&img);
+        let want = super::super::priors::dcp(&img, &super::super::priors::DcpParams::default());
+        // DCP's t is clamped at t0 = 0.1 as the prior is; they differ only above
+        // t = 0.999 and by rounding of the 8-bit output
+        let worst = got
+            .restored
+            .data()
+            .iter()
+            .zip(want.restored.data())
+            .map(|(a, b)| (i16::from(*a) - i16::from(*b)).abs())
+            .max()
+            .unwrap();
+        assert!(worst <= 1, "largest difference {worst} (8-bit)");
     }
 
     #[test]
@@ -1028,7 +1182,7 @@ mod tests {
             ..TrainConfig::default()
         };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
-        let cr = crops(&[vec![pair()]], &cfg, &mut rng, &dev);
+        let cr = crops(&[vec![pair()]], &cfg, false, &mut rng, &dev);
         let (x, y) = (cr.hazy, cr.clean);
         assert!(cr.transmission.is_none());
         let xs: Vec<f32> = x.into_data().convert::<f32>().try_into_vec().unwrap();
@@ -1055,7 +1209,7 @@ mod tests {
         };
         for s in 0..5 {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s);
-            let cr = crops(&[vec![pair()]], &cfg, &mut rng, &dev);
+            let cr = crops(&[vec![pair()]], &cfg, false, &mut rng, &dev);
             let (x, y, m) = (cr.hazy, cr.clean, cr.target);
             assert_eq!(cr.airlight.dims(), [1, 3, 1, 1]);
             let xs: Vec<f32> = x.into_data().convert::<f32>().try_into_vec().unwrap();

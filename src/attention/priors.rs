@@ -75,7 +75,7 @@ impl Default for CapParams {
     }
 }
 
-fn to_unit(img: &RgbImage) -> Vec<[f32; 3]> {
+pub(crate) fn to_unit(img: &RgbImage) -> Vec<[f32; 3]> {
     img.data()
         .chunks_exact(3)
         .map(|p| [0, 1, 2].map(|c| f32::from(p[c]) / 255.0))
@@ -124,19 +124,35 @@ fn restore(img: &RgbImage, pixels: &[[f32; 3]], t: &[f32], a: [f32; 3], t0: f32)
 pub fn dcp_transmission(img: &RgbImage, p: &DcpParams) -> (Vec<f32>, [f32; 3]) {
     let (w, h) = (img.width(), img.height());
     let px = to_unit(img);
-    let r = p.patch / 2;
     let min_rgb: Vec<f32> = px.iter().map(|q| q[0].min(q[1]).min(q[2])).collect();
-    let dark = min_filter(&min_rgb, w, h, r);
+    let dark = min_filter(&min_rgb, w, h, p.patch / 2);
     let a = airlight(&px, &dark, p.top_fraction);
+    (dcp_transmission_given(&px, w, h, a, p), a)
+}
+
+/// The dark channel prior's transmission of an image with values in [0, 1] (`px`,
+/// row-major, `w`×`h`) under the airlight `a`: 1 − ω·dark(I/A), refined by the guided
+/// filter (guide: luminance), clamped to [0, 1].
+pub fn dcp_transmission_given(
+    px: &[[f32; 3]],
+    w: usize,
+    h: usize,
+    a: [f32; 3],
+    p: &DcpParams,
+) -> Vec<f32> {
+    let a = a.map(|v| v.max(1e-3));
     let min_norm: Vec<f32> = px
         .iter()
         .map(|q| (q[0] / a[0]).min(q[1] / a[1]).min(q[2] / a[2]))
         .collect();
-    let dark_n = min_filter(&min_norm, w, h, r);
+    let dark_n = min_filter(&min_norm, w, h, p.patch / 2);
     let t_raw: Vec<f32> = dark_n.iter().map(|d| 1.0 - p.omega * d).collect();
-    let guide: Vec<f32> = luminance(img).iter().map(|y| y / 255.0).collect();
+    let guide: Vec<f32> = px
+        .iter()
+        .map(|q| 0.299 * q[0] + 0.587 * q[1] + 0.114 * q[2])
+        .collect();
     let t = guided_filter(&guide, &t_raw, w, h, p.guided_radius, p.guided_eps);
-    (t.into_iter().map(|v| v.clamp(0.0, 1.0)).collect(), a)
+    t.into_iter().map(|v| v.clamp(0.0, 1.0)).collect()
 }
 
 /// The airlight by the dark channel prior's rule (He et al.): among the brightest 0.1 % of

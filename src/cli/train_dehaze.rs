@@ -1,7 +1,7 @@
 //! `ra6d train-dehaze`: train the SCANet-style dehazing network on a split's pairs.
 
 use super::{Status, Ui};
-use ra6d::attention::net::{train, Augment, NetConfig, TrainConfig};
+use ra6d::attention::net::{train, Augment, NetConfig, TrainConfig, TransmissionPrior};
 use ra6d::dataset::Dataset;
 use std::path::PathBuf;
 
@@ -56,9 +56,20 @@ pub struct Args {
     /// shipped dehazer on `ra6d fog` pairs of your own captures).
     #[arg(long, value_name = "MODEL_DIR")]
     init: Option<PathBuf>,
+    /// What the transmission starts from: `dark-channel` (the dark channel prior's
+    /// transmission, corrected by the network; an untrained model is DCP) or `none`
+    /// (learned outright). Ignored with --init, whose model says.
+    #[arg(long, value_enum, default_value_t = Prior::DarkChannel)]
+    transmission_prior: Prior,
     /// Output model directory.
     #[arg(long)]
     out: PathBuf,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Prior {
+    None,
+    DarkChannel,
 }
 
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
@@ -99,7 +110,13 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let t0 = std::time::Instant::now();
     let info = train(
         &sources,
-        &NetConfig::default(),
+        &NetConfig {
+            transmission_prior: match args.transmission_prior {
+                Prior::None => TransmissionPrior::None,
+                Prior::DarkChannel => TransmissionPrior::DarkChannel,
+            },
+            ..NetConfig::default()
+        },
         &cfg,
         args.init.as_deref(),
         &args.out,
