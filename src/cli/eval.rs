@@ -129,10 +129,15 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     };
     // Read every input before computing or writing anything.
     let mut inputs = Vec::new();
+    let mut unchecked = Vec::new();
     for f in &files {
         let set = results::read_estimates(f, rotations)?;
         for w in &set.warnings {
             ui.warn(w);
+        }
+        match results::Sidecar::read(f)? {
+            Some(side) => side.check_matches(f, &ds, &args.split)?,
+            None => unchecked.push(f.clone()),
         }
         let meta = results::read_sidecar(f)?;
         inputs.push((f.clone(), set.estimates, meta));
@@ -179,6 +184,14 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             ..req.clone()
         },
     )?;
+    for f in &unchecked {
+        ui.warn(format!(
+            "{}: no sidecar ({}): cannot check that these estimates are for split {}",
+            f.display(),
+            results::sidecar_path(f).display(),
+            args.split
+        ));
+    }
     ui.detail(format!(
         "{} GT instances, {} objects",
         gts.len(),

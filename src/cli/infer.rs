@@ -84,19 +84,21 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         }
         None => pred.info.objects.clone(),
     };
+    let split = match &scene {
+        Some(sc) => sc
+            .dir
+            .parent()
+            .and_then(|p| p.file_name())
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        None => args.split.clone(),
+    };
     let frames = match &scene {
-        Some(sc) => {
-            let split = sc
-                .dir
-                .parent()
-                .and_then(|p| p.file_name())
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default();
-            ds.frames(&split, &objects)?
-                .into_iter()
-                .filter(|f| f.scene.id == sc.id)
-                .collect::<Vec<_>>()
-        }
+        Some(sc) => ds
+            .frames(&split, &objects)?
+            .into_iter()
+            .filter(|f| f.scene.id == sc.id)
+            .collect::<Vec<_>>(),
         None => ds.frames(&args.split, &objects)?,
     };
     if frames.is_empty() {
@@ -128,10 +130,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     }
     ra6d::dataset::results::write_estimates(&out, &rep.estimates)?;
     let v = &pred.info.train.variant;
-    let sidecar = serde_json::json!({
-        "schema_version": 1,
-        "method": pred.info.method_name(),
-        "condition": condition,
+    let mut sidecar =
+        ra6d::dataset::results::Sidecar::new(&pred.info.method_name(), condition, &ds, &split)?;
+    let extra = serde_json::json!({
         "model": args.model.display().to_string(),
         "model_config": pred.info.net,
         "objects": pred.info.objects,
@@ -152,11 +153,10 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         "seed": args.seed,
         "points": args.points.unwrap_or(pred.info.net.points),
     });
-    let side = ra6d::dataset::results::sidecar_path(&out);
-    ra6d::io::write_bytes_atomic(
-        &side,
-        (serde_json::to_string_pretty(&sidecar)? + "\n").as_bytes(),
-    )?;
+    if let serde_json::Value::Object(m) = extra {
+        sidecar.extra = m;
+    }
+    sidecar.write(&out)?;
     let t = rep.mean;
     ui.info(format!(
         "{}: {} estimates for {} frames ({} without), {:.1} frames/s; per frame ms: read {:.1}, dehaze {:.1}, agp {:.1}, network {:.1}, voting {:.1}, fit {:.2}, total {:.1}",

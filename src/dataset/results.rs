@@ -191,6 +191,132 @@ pub fn sidecar_path(results: &Path) -> PathBuf {
     PathBuf::from(s)
 }
 
+/// Version of the sidecar layout written by [`Sidecar`]: 2 adds `dataset`, `split` and
+/// `gt_fingerprint`.
+pub const SIDECAR_SCHEMA_VERSION: u32 = 2;
+
+/// The sidecar of a results CSV: who made the estimates, on which frames. The fields
+/// every consumer relies on are typed; anything else a writer records (model config,
+/// variant flags, timings, counts) is kept in `extra`, in order.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Sidecar {
+    /// [`SIDECAR_SCHEMA_VERSION`] (1: files of ra6d ≤ 0.1, without the fields below).
+    pub schema_version: u32,
+    /// Method label (`ra6d table` rows).
+    #[serde(default)]
+    pub method: String,
+    /// Whose frames the estimates were made on: `clean` or `aerosol`.
+    #[serde(default)]
+    pub condition: String,
+    /// The dataset folder the estimates were made on, as given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset: Option<String>,
+    /// The split.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub split: Option<String>,
+    /// [`gt_fingerprint`] of that split's ground truth.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gt_fingerprint: Option<String>,
+    /// Everything else.
+    #[serde(flatten)]
+    pub extra: serde_json::Map<String, serde_json::Value>,
+}
+
+impl Sidecar {
+    /// A sidecar of the current schema for estimates made on `split` of `ds`.
+    pub fn new(method: &str, condition: &str, ds: &super::Dataset, split: &str) -> Result<Sidecar> {
+        Ok(Sidecar {
+            schema_version: SIDECAR_SCHEMA_VERSION,
+            method: method.to_string(),
+            condition: condition.to_string(),
+            dataset: Some(ds.root.display().to_string()),
+            split: Some(split.to_string()),
+            gt_fingerprint: Some(gt_fingerprint(ds, split)?),
+            extra: serde_json::Map::new(),
+        })
+    }
+
+    /// Reads the sidecar of a results file, when there is one.
+    pub fn read(results: &Path) -> Result<Option<Sidecar>> {
+        let p = sidecar_path(results);
+        if !p.exists() {
+            return Ok(None);
+        }
+        super::bop::read_json(&p).map(Some)
+    }
+
+    /// Writes it beside `results` (atomically, pretty JSON).
+    pub fn write(&self, results: &Path) -> Result<()> {
+        let p = sidecar_path(results);
+        let json = serde_json::to_string_pretty(self).map_err(|source| Error::Json {
+            path: p.clone(),
+            source,
+        })?;
+        crate::io::write_bytes_atomic(&p, (json + "\n").as_bytes())
+    }
+
+    /// Checks that estimates with this sidecar belong to `split` of `ds`: the error names
+    /// the sidecar and the field that differs. A sidecar without the fields (schema 1)
+    /// passes.
+    pub fn check_matches(&self, results: &Path, ds: &super::Dataset, split: &str) -> Result<()> {
+        let p = sidecar_path(results);
+        if let Some(s) = &self.split {
+            if s != split {
+                return Err(Error::invalid(
+                    &p,
+                    "split",
+                    format!("the estimates are for split {s}, not {split} (use --split {s})"),
+                ));
+            }
+        }
+        if let Some(f) = &self.gt_fingerprint {
+            let here = gt_fingerprint(ds, split)?;
+            if *f != here {
+                return Err(Error::invalid(
+                    &p,
+                    "gt_fingerprint",
+                    format!(
+                        "the estimates were made on other ground truth ({} split {}: {f}; {} split {split}: {here})",
+                        self.dataset.as_deref().unwrap_or("?"),
+                        self.split.as_deref().unwrap_or("?"),
+                        ds.root.display()
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A fingerprint of a split's ground truth: FNV-1a (64 bit, hex) over every scene's id
+/// and every image's instances (object id, R and t as exact decimal f64), in id order.
+/// Formatting of the JSON files does not enter it; any change of an id or a pose does.
+pub fn gt_fingerprint(ds: &super::Dataset, split: &str) -> Result<String> {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut feed = |s: &str| {
+        for b in s.bytes().chain(std::iter::once(b';')) {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for scene in ds.scenes(split)? {
+        feed(&format!("scene {}", scene.id));
+        for (im, list) in super::bop::read_scene_gt(&scene.gt_path())? {
+            feed(&format!("im {im}"));
+            for g in list {
+                let p = g.pose();
+                feed(&format!(
+                    "{} {:?} {:?}",
+                    g.obj_id,
+                    p.r.as_slice(),
+                    p.t.as_slice()
+                ));
+            }
+        }
+    }
+    Ok(format!("fnv1a64:{h:016x}"))
+}
+
 /// Reads the sidecar of a results file when it exists (must be a JSON object).
 pub fn read_sidecar(results: &Path) -> Result<Option<serde_json::Map<String, serde_json::Value>>> {
     let p = sidecar_path(results);

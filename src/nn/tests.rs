@@ -421,3 +421,93 @@ fn preset_parameter_counts() {
     eprintln!("parameters: cpu {cpu}, paper {paper}");
     assert!(cpu < 2_000_000 && paper > 10 * cpu);
 }
+
+/// The geometry's share of the accuracy: ground-truth segmentation and offsets with
+/// Gaussian noise of σ = 1 cm per coordinate, through the voting and the fit, on the
+/// four built-in objects, 200 points of the camera-facing surface each (what a crop the
+/// object fills at 40 % of 512 points gives), random poses at 0.45–1 m.
+#[test]
+fn ground_truth_labels_and_noisy_offsets_vote_to_99_percent() {
+    use super::infer::vote;
+    use super::voting::MeanShiftConfig;
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let normal = |rng: &mut rand_chacha::ChaCha8Rng| {
+        let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
+        let u2: f64 = rng.random();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    };
+    let (mut correct, mut total) = (0usize, 0usize);
+    for name in ["cat", "glue", "ballvalve", "globevalve"] {
+        let a = crate::synth::builtin_asset(name).unwrap();
+        let kps = a.mesh.farthest_point_keypoints(8);
+        let c = a.mesh.aabb().unwrap().center();
+        let m = |p: &nalgebra::Point3<f64>| [p.x / 1000.0, p.y / 1000.0, p.z / 1000.0];
+        let objs = ObjectSet {
+            ids: vec![a.obj_id],
+            keypoints: vec![kps.iter().map(m).collect()],
+            centres: vec![m(&c)],
+        };
+        let points = crate::metrics::ModelPoints::new(a.mesh.vertices.clone());
+        let metric = if a.symmetric {
+            crate::metrics::Metric::Adds
+        } else {
+            crate::metrics::Metric::Add
+        };
+        let normals = a.mesh.normals.as_ref().unwrap();
+        for _ in 0..40 {
+            let axis = Vector3::new(normal(&mut rng), normal(&mut rng), normal(&mut rng));
+            let r =
+                *nalgebra::Rotation3::new(axis.normalize() * rng.random_range(0.0..3.1)).matrix();
+            let t = Vector3::new(
+                rng.random_range(-100.0..100.0),
+                rng.random_range(-100.0..100.0),
+                rng.random_range(450.0..1000.0),
+            );
+            let gt = Pose::new(r, t);
+            let facing: Vec<usize> = (0..a.mesh.vertices.len())
+                .filter(|&i| {
+                    let p = gt.transform(&a.mesh.vertices[i]);
+                    let n = r * normals[i].cast::<f64>();
+                    n.dot(&p.coords) < 0.0
+                })
+                .collect();
+            let chosen: Vec<usize> = (0..200)
+                .map(|_| facing[rng.random_range(0..facing.len())])
+                .collect();
+            let mut xyz = Vec::new();
+            let (mut kp, mut ctr) = (Vec::new(), Vec::new());
+            for &i in &chosen {
+                let p = gt.transform(&a.mesh.vertices[i]).coords / 1000.0;
+                xyz.push([p.x as f32, p.y as f32, p.z as f32]);
+                for target in kps.iter().map(|k| gt.transform(k).coords / 1000.0) {
+                    for d in 0..3 {
+                        kp.push((target[d] - p[d] + 0.01 * normal(&mut rng)) as f32);
+                    }
+                }
+                let cc = gt.transform(&c).coords / 1000.0;
+                for d in 0..3 {
+                    ctr.push((cc[d] - p[d] + 0.01 * normal(&mut rng)) as f32);
+                }
+            }
+            let label = vec![1usize; xyz.len()];
+            let (dets, _, _) = vote(
+                &xyz,
+                &label,
+                &kp,
+                &ctr,
+                &objs,
+                &MeanShiftConfig::default(),
+                10,
+            );
+            total += 1;
+            if let Some(d) = dets.first() {
+                let err = points.error(metric, &d.pose, &gt);
+                correct += usize::from(err < 0.1 * a.mesh.diameter());
+            }
+        }
+    }
+    let acc = correct as f64 / total as f64;
+    eprintln!("GT labels, σ = 1 cm offsets: {correct}/{total} correct");
+    assert!(acc >= 0.99, "accuracy {acc} ({correct}/{total})");
+}

@@ -44,6 +44,26 @@ pub struct AppearanceRanges {
     pub gamma: [f64; 2],
     /// Camera gain: multiplies the sensor noise `rgb_noise`, log-uniform.
     pub gain: [f64; 2],
+    /// Chroma of the table's and the wall's paint (each its own uniform hue; 0 keeps the
+    /// texture's grey or tint, 1 a strong colour), uniform. Absent in ra6d ≤ 0.1
+    /// datasets' files: no colour.
+    #[serde(default = "no_colour")]
+    pub background_chroma: [f64; 2],
+}
+
+fn no_colour() -> [f64; 2] {
+    [0.0, 0.0]
+}
+
+/// What a surface is, for its albedo.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Surface {
+    /// A target or distractor.
+    Object,
+    /// The table.
+    Table,
+    /// The wall.
+    Wall,
 }
 
 impl Default for AppearanceRanges {
@@ -51,15 +71,16 @@ impl Default for AppearanceRanges {
         AppearanceRanges {
             enabled: true,
             light_intensity: [0.3, 1.2],
-            ambient: [0.15, 0.6],
+            ambient: [0.05, 0.6],
             warmth: [-1.0, 1.0],
             tint: [-1.0, 1.0],
             object_albedo: [0.75, 1.3],
-            background_albedo: [0.7, 2.2],
+            background_albedo: [0.35, 2.2],
             saturation: [0.6, 1.3],
             exposure_target: [0.3, 0.6],
             gamma: [1.0, 2.4],
             gain: [0.6, 3.0],
+            background_chroma: [0.0, 0.6],
         }
     }
 }
@@ -79,6 +100,7 @@ impl AppearanceRanges {
             ("exposure_target", self.exposure_target, 0.0, true),
             ("gamma", self.gamma, 0.0, true),
             ("gain", self.gain, 0.0, false),
+            ("background_chroma", self.background_chroma, 0.0, false),
         ];
         for (name, [lo, hi], min, strict) in fields {
             if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
@@ -92,6 +114,9 @@ impl AppearanceRanges {
         }
         if self.warmth[1] > 1.0 || self.tint[1] > 1.0 {
             return Err("warmth, tint: expected values in [−1, 1]".into());
+        }
+        if self.background_chroma[1] > 1.0 {
+            return Err("background_chroma: expected values in [0, 1]".into());
         }
         if self.exposure_target[1] >= 1.0 {
             return Err("exposure_target: expected values below 1".into());
@@ -123,8 +148,22 @@ impl AppearanceRanges {
             exposure_target: Some(lin(&mut d, self.exposure_target)),
             gamma: lin(&mut d, self.gamma),
             gain: log(&mut d, self.gain),
+            table_colour: paint(&mut d, self.background_chroma),
+            wall_colour: paint(&mut d, self.background_chroma),
         }
     }
+}
+
+/// A paint colour of unit luminance: chroma `c` drawn from `range` towards a uniform hue
+/// (components max(0.02, 1 + 2c·cos(h − k·2π/3)), then divided by their luminance: from
+/// c = 0.5 on, the colour's weakest channel is almost black, as in saturated paint).
+fn paint(d: &mut Draw, range: [f64; 2]) -> [f64; 3] {
+    let c = d.uniform(range[0], range[1]);
+    let h = d.uniform(0.0, std::f64::consts::TAU);
+    let third = std::f64::consts::TAU / 3.0;
+    let v = [0.0, 1.0, 2.0].map(|k| (1.0 + 2.0 * c * (h - k * third).cos()).max(0.02));
+    let y = 0.299 * v[0] + 0.587 * v[1] + 0.114 * v[2];
+    v.map(|x| x / y)
 }
 
 /// One frame's appearance.
@@ -148,6 +187,10 @@ pub struct Appearance {
     pub gamma: f64,
     /// Camera gain (noise multiplier).
     pub gain: f64,
+    /// Colour multiplier of the table's albedo (unit luminance).
+    pub table_colour: [f64; 3],
+    /// Colour multiplier of the wall's albedo (unit luminance).
+    pub wall_colour: [f64; 3],
 }
 
 impl Appearance {
@@ -163,6 +206,8 @@ impl Appearance {
             exposure_target: None,
             gamma: 1.0,
             gain: 1.0,
+            table_colour: [1.0; 3],
+            wall_colour: [1.0; 3],
         }
     }
 
@@ -171,15 +216,16 @@ impl Appearance {
         *self == Self::fixed()
     }
 
-    /// An albedo after gain and saturation (`background`: table or wall).
-    pub fn albedo(&self, a: [f32; 3], background: bool) -> [f32; 3] {
-        let g = if background {
-            self.background_albedo
-        } else {
-            self.object_albedo
+    /// An albedo after the surface's paint colour, gain and saturation.
+    pub fn albedo(&self, a: [f32; 3], surface: Surface) -> [f32; 3] {
+        let (g, paint) = match surface {
+            Surface::Object => (self.object_albedo, [1.0; 3]),
+            Surface::Table => (self.background_albedo, self.table_colour),
+            Surface::Wall => (self.background_albedo, self.wall_colour),
         };
-        let y = 0.299 * f64::from(a[0]) + 0.587 * f64::from(a[1]) + 0.114 * f64::from(a[2]);
-        a.map(|c| ((y + (f64::from(c) - y) * self.saturation) * g).clamp(0.0, 0.95) as f32)
+        let a = [0, 1, 2].map(|c| f64::from(a[c]) * paint[c]);
+        let y = 0.299 * a[0] + 0.587 * a[1] + 0.114 * a[2];
+        a.map(|c| ((y + (c - y) * self.saturation) * g).clamp(0.0, 0.95) as f32)
     }
 
     /// The radiance a white surface facing the light gets at the reference distance,
@@ -225,6 +271,10 @@ mod tests {
                 (r.light_intensity[0]..=r.light_intensity[1] + 1e-12).contains(&a.light_intensity)
             );
             assert!(a.cast.iter().all(|c| (0.8..1.2).contains(c)));
+            for p in [a.table_colour, a.wall_colour] {
+                let y = 0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2];
+                assert!((y - 1.0).abs() < 1e-12 && p.iter().all(|c| *c >= 0.0));
+            }
         }
         let off = AppearanceRanges {
             enabled: false,
@@ -255,7 +305,7 @@ mod tests {
             saturation: 0.0,
             ..Appearance::fixed()
         }
-        .albedo([0.8, 0.2, 0.1], false);
+        .albedo([0.8, 0.2, 0.1], Surface::Object);
         assert!((g[0] - g[1]).abs() < 1e-6 && (g[1] - g[2]).abs() < 1e-6);
     }
 }

@@ -413,7 +413,14 @@ pub fn render_frame(
                 if look.is_fixed() {
                     a
                 } else {
-                    look.albedo(a, matches!(placed.source, Source::Table | Source::Wall))
+                    look.albedo(
+                        a,
+                        match placed.source {
+                            Source::Table => appearance::Surface::Table,
+                            Source::Wall => appearance::Surface::Wall,
+                            _ => appearance::Surface::Object,
+                        },
+                    )
                 }
             }
         })

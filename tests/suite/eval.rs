@@ -201,3 +201,59 @@ fn model_points_sample_is_seeded() {
     a.expect_code(0);
     assert_eq!(a.stdout, b.stdout);
 }
+
+#[test]
+fn predictions_for_another_split_or_other_ground_truth_are_refused() {
+    let t = tempfile::tempdir().unwrap();
+    write_eval_fixture(t.path());
+    // a train split with the same scene and image ids (as synth's splits have)
+    for scene in ["000001", "000002"] {
+        let from = t.path().join("test").join(scene).join("scene_gt.json");
+        let to = t.path().join("train").join(scene);
+        std::fs::create_dir_all(&to).unwrap();
+        std::fs::copy(&from, to.join("scene_gt.json")).unwrap();
+    }
+    let ds = ra6d::dataset::Dataset::open(t.path()).unwrap();
+    let csv = t.path().join("predictions/p.csv");
+    let side = ra6d::dataset::results::Sidecar::new("m", "clean", &ds, "test").unwrap();
+    side.write(&csv).unwrap();
+    let args = |split: &'static str| {
+        vec![
+            "eval",
+            "--predictions",
+            "predictions/p.csv",
+            "--split",
+            split,
+            "--format",
+            "json",
+        ]
+    };
+    ra6d_in(Some(t.path()), &args("test")).expect_code(0);
+    // same ids, other split: exit 2 naming the sidecar's field, nothing on stdout
+    let o = ra6d_in(Some(t.path()), &args("train"));
+    o.expect_code(2);
+    assert!(
+        o.stderr.contains("p.csv.json") && o.stderr.contains("split"),
+        "{}",
+        o.stderr
+    );
+    assert!(o.stdout.is_empty());
+    // the test split's ground truth changed since the estimates were made
+    let mut g = BTreeMap::new();
+    g.insert(
+        0u32,
+        vec![GtEntry::new(
+            2,
+            &Pose::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 401.0)),
+        )],
+    );
+    bop::write_id_map(&t.path().join("test/000002/scene_gt.json"), &g).unwrap();
+    let o = ra6d_in(Some(t.path()), &args("test"));
+    o.expect_code(2);
+    assert!(o.stderr.contains("gt_fingerprint"), "{}", o.stderr);
+    // without a sidecar: scored, with a warning that the split cannot be checked
+    std::fs::remove_file(t.path().join("predictions/p.csv.json")).unwrap();
+    let o = ra6d_in(Some(t.path()), &args("train"));
+    o.expect_code(0);
+    assert!(o.stderr.contains("no sidecar"), "{}", o.stderr);
+}

@@ -431,28 +431,28 @@ pub fn write_gt_noise_predictions(root: &Path, split: &str) {
     }
     results::write_estimates(&root.join("predictions/gt-noise-small.csv"), &small).unwrap();
     results::write_estimates(&root.join("predictions/gt-noise-large.csv"), &large).unwrap();
-    let sidecar = |method: &str, sig: &str| {
-        serde_json::to_string_pretty(&serde_json::json!({
-            "schema_version": 1,
-            "method": method,
-            "condition": "aerosol",
-            "note": format!("synthetic estimates: ground truth perturbed by {sig}; not the output of a model"),
-        }))
-        .unwrap()
-            + "\n"
-    };
-    ra6d::io::write_bytes_atomic(
-        &root.join("predictions/gt-noise-small.csv.json"),
-        sidecar("GT + small noise", "up to 2 deg / 3 mm").as_bytes(),
-    )
-    .unwrap();
-    ra6d::io::write_bytes_atomic(
-        &root.join("predictions/gt-noise-large.csv.json"),
-        sidecar(
+    for (file, method, sig) in [
+        (
+            "gt-noise-small.csv",
+            "GT + small noise",
+            "up to 2 deg / 3 mm",
+        ),
+        (
+            "gt-noise-large.csv",
             "GT + large noise",
             "up to 12 deg / 25 mm, about a third of the instances missing",
-        )
-        .as_bytes(),
-    )
-    .unwrap();
+        ),
+    ] {
+        let mut side = results::Sidecar::new(method, "aerosol", &ds, split).unwrap();
+        // the folder as the dataset's own name, not this run's path
+        side.dataset = Some(".".into());
+        side.extra.insert(
+            "note".into(),
+            format!(
+                "synthetic estimates: ground truth perturbed by {sig}; not the output of a model"
+            )
+            .into(),
+        );
+        side.write(&root.join("predictions").join(file)).unwrap();
+    }
 }
