@@ -27,6 +27,7 @@ pub mod io;
 pub mod metrics;
 pub mod nn;
 pub mod progress;
+pub mod refine;
 pub mod report;
 pub mod stats;
 pub mod synth;

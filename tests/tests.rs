@@ -13,6 +13,8 @@ mod eval;
 mod fog;
 #[path = "suite/pose.rs"]
 mod pose;
+#[path = "suite/refine.rs"]
+mod refine;
 #[path = "suite/reliability.rs"]
 mod reliability;
 #[path = "suite/render.rs"]

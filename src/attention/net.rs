@@ -192,6 +192,8 @@ pub struct NetOutput {
     pub attention: Tensor<4>,
     /// The physics output's transmission map t̂ [B, 1, H, W] (None: residual output).
     pub transmission: Option<Tensor<4>>,
+    /// A transmission-prior model's correction of the prior's logit [B, 1, H, W].
+    pub correction: Option<Tensor<4>>,
 }
 
 impl DehazeNet {
@@ -271,11 +273,13 @@ impl DehazeNet {
         let u2 = relu(self.r_up2.forward(u1)) + e0;
         let delta = self.r_out.forward(u2.clone());
         let mut transmission = None;
+        let mut correction = None;
         let restored = match &self.r_trans {
             Some(tc) => {
                 let head = tc.forward(u2);
                 let head = match prior {
                     Some(tp) => {
+                        correction = Some(head.clone());
                         let q = (tp.clamp(0.1, 0.999) - 0.05) / 0.95;
                         head + (q.clone() / (q.neg() + 1.0)).log()
                     }
@@ -298,6 +302,7 @@ impl DehazeNet {
             restored,
             attention: m,
             transmission,
+            correction,
         }
     }
 }
@@ -325,6 +330,11 @@ pub struct TrainConfig {
     /// output only (absent: 0).
     #[serde(default)]
     pub transmission_weight: f64,
+    /// Weight of the penalty mean(δ²) on a transmission-prior model's correction δ of
+    /// the prior's logit: the network departs from the dark channel prior only where the
+    /// training pairs consistently ask it to (absent: 0).
+    #[serde(default)]
+    pub prior_weight: f64,
 }
 
 impl Default for TrainConfig {
@@ -338,6 +348,7 @@ impl Default for TrainConfig {
             seed: 0,
             augment: Augment::default(),
             transmission_weight: 0.5,
+            prior_weight: 0.01,
         }
     }
 }
@@ -729,6 +740,12 @@ pub fn train(
     cfg.augment
         .check()
         .map_err(|m| crate::Error::Usage(format!("augmentation {m}")))?;
+    if !(cfg.prior_weight.is_finite() && cfg.prior_weight >= 0.0) {
+        return Err(crate::Error::Usage(format!(
+            "--prior-weight: expected a number ≥ 0, got {}",
+            cfg.prior_weight
+        )));
+    }
     if !(cfg.transmission_weight.is_finite() && cfg.transmission_weight >= 0.0) {
         return Err(crate::Error::Usage(format!(
             "--transmission-weight: expected a number ≥ 0, got {}",
@@ -789,6 +806,11 @@ pub fn train(
             let o = net.forward(cr.hazy, Some(cr.airlight), cr.prior);
             let mut loss = loss_fn.forward(o.restored, cr.clean).mean()
                 + loss_fn.forward(o.attention, cr.target).mean() * 0.3;
+            if let Some(d) = o.correction {
+                if cfg.prior_weight > 0.0 {
+                    loss = loss + (d.clone() * d).mean() * cfg.prior_weight;
+                }
+            }
             if let (Some(t_hat), Some((t_true, wt))) = (o.transmission, cr.transmission) {
                 if cfg.transmission_weight > 0.0 {
                     let [bb, _, hh, ww] = t_hat.dims();

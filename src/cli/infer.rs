@@ -46,6 +46,11 @@ pub struct Args {
     /// Seed of the point draw.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Refine every estimate against the frame's depth afterwards (`ra6d refine`'s
+    /// robust ICP; on aerosol frames weighted by 1 − attention where the dataset has
+    /// attention maps). The refinement time is added to each image's time.
+    #[arg(long)]
+    refine: bool,
     /// Output CSV.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -117,7 +122,43 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         frames.len()
     ));
     let bar = ui.progress();
-    let rep = infer_frames(&pred, &frames, jobs, args.seed, &bar)?;
+    let mut rep = infer_frames(&pred, &frames, jobs, args.seed, &bar)?;
+    let refined = if args.refine {
+        let cond = if condition == "aerosol" {
+            ra6d::dataset::Condition::Aerosol
+        } else {
+            ra6d::dataset::Condition::Clean
+        };
+        let weight = cond == ra6d::dataset::Condition::Aerosol
+            && frames
+                .iter()
+                .all(|f| f.scene.attention_path(f.im_id).exists());
+        let bar = ui.progress();
+        let r = ra6d::refine::refine_estimates(
+            &ds,
+            &split,
+            cond,
+            weight,
+            &rep.estimates,
+            &ra6d::refine::RefineConfig::default(),
+            &bar,
+        )?;
+        ui.info(format!(
+            "refine: {} refined, {} kept, {:.2} ms per object{}",
+            r.accepted,
+            r.kept,
+            r.ms_per_object,
+            if weight {
+                ", weighted by 1 − attention"
+            } else {
+                ""
+            }
+        ));
+        rep.estimates = r.estimates.clone();
+        Some((r, weight))
+    } else {
+        None
+    };
     let out = args.out.clone().unwrap_or_else(|| {
         ds.root
             .join("predictions")
@@ -155,6 +196,18 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     });
     if let serde_json::Value::Object(m) = extra {
         sidecar.extra = m;
+    }
+    if let Some((r, weight)) = &refined {
+        sidecar.extra.insert(
+            "refine".into(),
+            serde_json::json!({
+                "config": ra6d::refine::RefineConfig::default(),
+                "reliability_weighting": weight,
+                "accepted": r.accepted,
+                "kept": r.kept,
+                "ms_per_object": r.ms_per_object,
+            }),
+        );
     }
     sidecar.write(&out)?;
     let t = rep.mean;

@@ -11,6 +11,7 @@ mod infer;
 mod inspect;
 mod progress;
 mod quality;
+mod refine;
 mod render;
 mod select;
 mod sheet;
@@ -83,6 +84,8 @@ enum Command {
     Agp(agp::Args),
     /// PSNR / SSIM of restored (or raw aerosol) images against the clean ones.
     Quality(quality::Args),
+    /// Refine pose estimates against the depth (robust ICP, weighted by 1 − attention).
+    Refine(refine::Args),
     /// Draw estimated and ground-truth poses over the RGB, with the attention map beside it.
     Render(render::Args),
 }
@@ -149,6 +152,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         Command::Correlate(a) => correlate::run(a, ui),
         Command::Agp(a) => agp::run(a, ui),
         Command::Quality(a) => quality::run(a, ui),
+        Command::Refine(a) => refine::run(a, ui),
         Command::Render(a) => render::run(a, ui),
     }
 }

@@ -46,6 +46,10 @@ pub struct Args {
     /// is on disk (`synth`/`fog --write-optical-depth`); 0 turns it off.
     #[arg(long, default_value_t = TrainConfig::default().transmission_weight)]
     transmission_weight: f64,
+    /// Weight of the penalty on a transmission-prior model's departure from the prior
+    /// (mean squared logit correction); 0 turns it off.
+    #[arg(long, default_value_t = TrainConfig::default().prior_weight)]
+    prior_weight: f64,
     /// Train without augmentation (one camera response, full-resolution crops only).
     #[arg(long)]
     no_augment: bool,
@@ -106,6 +110,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         seed: args.seed,
         augment,
         transmission_weight: args.transmission_weight,
+        prior_weight: args.prior_weight,
     };
     let t0 = std::time::Instant::now();
     let info = train(

@@ -117,7 +117,14 @@ fn teacher_and_student_train_infer_and_score() {
     ra6d(&["eval", "--dataset", s(d.path()), "--predictions", s(&out)]).expect_code(0);
     // one scene; the default output path is <dataset>/predictions/<model name>.csv
     let scene = d.path().join("test/000006");
-    let o = ra6d(&["infer", "--scene", s(&scene), "--model", s(&teacher)]);
+    let o = ra6d(&[
+        "infer",
+        "--scene",
+        s(&scene),
+        "--model",
+        s(&teacher),
+        "--refine",
+    ]);
     o.expect_code(0);
     assert!(d.path().join("predictions/teacher.csv").is_file());
     let side: serde_json::Value = serde_json::from_str(
@@ -126,6 +133,9 @@ fn teacher_and_student_train_infer_and_score() {
     .unwrap();
     assert_eq!(side["condition"], "clean");
     assert_eq!(side["frames"], 1);
+    assert_eq!(side["split"], "test");
+    // --refine ran, unweighted on clean depth
+    assert_eq!(side["refine"]["reliability_weighting"], false);
 }
 
 #[test]

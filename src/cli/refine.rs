@@ -1,0 +1,233 @@
+//! `ra6d refine`: reliability-weighted depth refinement of any method's pose estimates.
+
+use super::{Status, Ui};
+use ra6d::dataset::results::{self, RotationCheck, Sidecar};
+use ra6d::dataset::{Condition, Dataset};
+use ra6d::refine::{Kernel, RefineConfig};
+use std::path::PathBuf;
+
+/// Refine pose estimates (a BOP results CSV of any method) against the frames' depth.
+///
+/// A robust point-to-plane ICP (Tukey's biweight, coarse to fine over 20 %, 10 % and 5 %
+/// of the diameter) of each model's camera-facing surface, where the depth has readings,
+/// against the nearest back-projected depth readings around it. In aerosol frames each depth
+/// reading is weighted by its reliability, 1 − attention (the AGP's 10th channel, from
+/// `aerosol/attention/`). A refined pose replaces the estimate only where it fits the
+/// depth better (more inliers within the finest width, or as many with a smaller mean
+/// residual); otherwise the estimate is kept. Writes a BOP results CSV, the refinement
+/// time added to each image's `time` (the same on every row of an image; −1 stays −1),
+/// and its sidecar (`<out>.json`) with the method, the condition used and the settings.
+#[derive(Debug, clap::Args)]
+#[command(long_about)]
+pub struct Args {
+    /// The dataset folder (paired or plain BOP).
+    #[arg(long, default_value = ".")]
+    dataset: PathBuf,
+    /// The split the estimates are for.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Whose depth to fit: default the predictions' sidecar `condition`; on a plain
+    /// dataset, the frames there are (clean).
+    #[arg(long, value_enum)]
+    condition: Option<Cond>,
+    /// The estimates (BOP results CSV).
+    #[arg(long, value_name = "IN.csv")]
+    predictions: PathBuf,
+    /// The refined estimates to write (BOP results CSV + sidecar).
+    #[arg(long, value_name = "OUT.csv")]
+    out: PathBuf,
+    /// Per-point weighting: `auto` (1 − attention on aerosol frames that have attention
+    /// maps, none otherwise), `attention` (required), `none`.
+    #[arg(long, value_enum, default_value_t = Weight::Auto)]
+    weight: Weight,
+    /// The robust kernel: `tukey`, or `one-sided` (a window of a quarter of the width for
+    /// depth in front of the model surface, where aerosol returns and occluders lie).
+    #[arg(long, value_enum, default_value_t = KernelArg::Tukey)]
+    kernel: KernelArg,
+    /// Kernel widths, coarse to fine, as fractions of the diameter (comma-separated).
+    #[arg(long, value_delimiter = ',', default_values_t = RefineConfig::default().levels)]
+    levels: Vec<f64>,
+    /// Gauss–Newton steps per width.
+    #[arg(long, default_value_t = RefineConfig::default().iterations)]
+    iterations: usize,
+    /// Surface samples per model.
+    #[arg(long, default_value_t = RefineConfig::default().samples)]
+    samples: usize,
+    /// Estimate rotations that are not orthonormal are replaced by the nearest rotation.
+    #[arg(long)]
+    fix_rotations: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Cond {
+    Clean,
+    Aerosol,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Weight {
+    Auto,
+    Attention,
+    None,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum KernelArg {
+    Tukey,
+    OneSided,
+}
+
+pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
+    let ds = Dataset::open(&args.dataset)?;
+    let rotations = if args.fix_rotations {
+        RotationCheck::Repair
+    } else {
+        RotationCheck::Strict
+    };
+    let set = results::read_estimates(&args.predictions, rotations)?;
+    for w in &set.warnings {
+        ui.warn(w);
+    }
+    let side = Sidecar::read(&args.predictions)?;
+    if let Some(s) = &side {
+        s.check_matches(&args.predictions, &ds, &args.split)?;
+    }
+    let scenes = ds.scenes(&args.split)?;
+    let paired = scenes
+        .iter()
+        .any(|s| s.layout == ra6d::dataset::SceneLayout::Paired);
+    let from_sidecar = side.as_ref().and_then(|s| match s.condition.as_str() {
+        "clean" => Some(Condition::Clean),
+        "aerosol" => Some(Condition::Aerosol),
+        _ => None,
+    });
+    let cond = match (args.condition, from_sidecar) {
+        (Some(Cond::Clean), _) => Condition::Clean,
+        (Some(Cond::Aerosol), _) => Condition::Aerosol,
+        (None, Some(c)) => c,
+        (None, None) if !paired => Condition::Clean,
+        (None, None) => anyhow::bail!(ra6d::Error::Usage(format!(
+            "--condition: {} has no sidecar saying whose frames its estimates are for; give clean or aerosol",
+            args.predictions.display()
+        ))),
+    };
+    if cond == Condition::Aerosol && !paired {
+        anyhow::bail!(ra6d::Error::Usage(
+            "--condition aerosol: this is a plain dataset (its frames load as clean)".into()
+        ));
+    }
+    let has_attention = scenes.iter().all(|s| {
+        s.dir
+            .join(Condition::Aerosol.dir_name())
+            .join("attention")
+            .is_dir()
+    });
+    let weight = match args.weight {
+        Weight::None => false,
+        Weight::Attention => {
+            if cond != Condition::Aerosol {
+                anyhow::bail!(ra6d::Error::Usage(
+                    "--weight attention: attention weights aerosol frames; this refinement fits clean depth".into()
+                ));
+            }
+            true
+        }
+        Weight::Auto => {
+            if cond == Condition::Aerosol && !has_attention {
+                ui.warn(
+                    "no attention maps (run `ra6d dehaze`): refining the aerosol depth unweighted",
+                );
+            }
+            cond == Condition::Aerosol && has_attention
+        }
+    };
+    if args.levels.is_empty()
+        || args
+            .levels
+            .iter()
+            .any(|l| !(l.is_finite() && *l > 0.0 && *l <= 1.0))
+    {
+        anyhow::bail!(ra6d::Error::Usage(format!(
+            "--levels: expected fractions of the diameter in (0, 1], got {:?}",
+            args.levels
+        )));
+    }
+    if args.iterations == 0 || args.samples < 10 {
+        anyhow::bail!(ra6d::Error::Usage(
+            "--iterations: at least 1; --samples: at least 10".into()
+        ));
+    }
+    let cfg = RefineConfig {
+        levels: args.levels.clone(),
+        iterations: args.iterations,
+        samples: args.samples,
+        kernel: match args.kernel {
+            KernelArg::Tukey => Kernel::Tukey,
+            KernelArg::OneSided => Kernel::OneSided,
+        },
+        ..RefineConfig::default()
+    };
+    ui.info(format!(
+        "{}: {} estimates, {cond} depth, {} weighting, {:?} kernel",
+        args.predictions.display(),
+        set.estimates.len(),
+        if weight { "1 − attention" } else { "no" },
+        cfg.kernel
+    ));
+    let bar = ui.progress();
+    let rep =
+        ra6d::refine::refine_estimates(&ds, &args.split, cond, weight, &set.estimates, &cfg, &bar)?;
+    if rep.no_frame > 0 {
+        ui.warn(format!(
+            "{} estimate(s) for images not in split {} were passed through unchanged",
+            rep.no_frame, args.split
+        ));
+    }
+    let method = side
+        .as_ref()
+        .map(|s| s.method.clone())
+        .filter(|m| !m.is_empty())
+        .unwrap_or_else(|| {
+            args.predictions
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        });
+    let mut out_side = Sidecar::new(
+        &format!("{method} + refine"),
+        cond.dir_name(),
+        &ds,
+        &args.split,
+    )?;
+    if let Some(s) = &side {
+        out_side.extra = s.extra.clone();
+    }
+    out_side.extra.insert(
+        "refine".into(),
+        serde_json::json!({
+            "input": args.predictions.display().to_string(),
+            "config": cfg,
+            "reliability_weighting": weight,
+            "accepted": rep.accepted,
+            "kept": rep.kept,
+            "no_frame": rep.no_frame,
+            "ms_per_object": rep.ms_per_object,
+        }),
+    );
+    if let Some(p) = args.out.parent() {
+        if !p.as_os_str().is_empty() {
+            std::fs::create_dir_all(p)?;
+        }
+    }
+    results::write_estimates(&args.out, &rep.estimates)?;
+    out_side.write(&args.out)?;
+    ui.info(format!(
+        "{}: {} refined, {} kept (no better fit), {:.2} ms per object",
+        args.out.display(),
+        rep.accepted,
+        rep.kept,
+        rep.ms_per_object
+    ));
+    println!("{}", args.out.display());
+    Ok(Status::Ok)
+}
