@@ -47,8 +47,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Refine every estimate against the frame's depth afterwards (`ra6d refine`'s
-    /// robust ICP; on aerosol frames weighted by 1 − attention where the dataset has
-    /// attention maps). The refinement time is added to each image's time.
+    /// robust ICP, unweighted). The refinement time is added to each image's time.
     #[arg(long)]
     refine: bool,
     /// Output CSV.
@@ -129,10 +128,8 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         } else {
             ra6d::dataset::Condition::Clean
         };
-        let weight = cond == ra6d::dataset::Condition::Aerosol
-            && frames
-                .iter()
-                .all(|f| f.scene.attention_path(f.im_id).exists());
+        // unweighted: weighting by 1 − attention did not help (docs/results.md)
+        let weight = false;
         let bar = ui.progress();
         let r = ra6d::refine::refine_estimates(
             &ds,

@@ -10,9 +10,9 @@ use std::path::PathBuf;
 ///
 /// A robust point-to-plane ICP (Tukey's biweight, coarse to fine over 20 %, 10 % and 5 %
 /// of the diameter) of each model's camera-facing surface, where the depth has readings,
-/// against the nearest back-projected depth readings around it. In aerosol frames each depth
-/// reading is weighted by its reliability, 1 − attention (the AGP's 10th channel, from
-/// `aerosol/attention/`). A refined pose replaces the estimate only where it fits the
+/// against the nearest back-projected depth readings around it. With `--weight
+/// attention`, each aerosol depth reading is weighted by its reliability, 1 − attention
+/// (the AGP's 10th channel, from `aerosol/attention/`). A refined pose replaces the estimate only where it fits the
 /// depth better (more inliers within the finest width, or as many with a smaller mean
 /// residual); otherwise the estimate is kept. Writes a BOP results CSV, the refinement
 /// time added to each image's `time` (the same on every row of an image; −1 stays −1),
@@ -36,9 +36,11 @@ pub struct Args {
     /// The refined estimates to write (BOP results CSV + sidecar).
     #[arg(long, value_name = "OUT.csv")]
     out: PathBuf,
-    /// Per-point weighting: `auto` (1 − attention on aerosol frames that have attention
-    /// maps, none otherwise), `attention` (required), `none`.
-    #[arg(long, value_enum, default_value_t = Weight::Auto)]
+    /// Per-point weighting: `none`, or `attention` (each aerosol depth reading weighted by
+    /// 1 − attention from `aerosol/attention/`; needs `ra6d dehaze` first). Not the
+    /// default: on synthetic test frames it did not help (docs/results.md, "Depth
+    /// refinement").
+    #[arg(long, value_enum, default_value_t = Weight::None)]
     weight: Weight,
     /// The robust kernel: `tukey`, or `one-sided` (a window of a quarter of the width for
     /// depth in front of the model surface, where aerosol returns and occluders lie).
@@ -66,7 +68,6 @@ enum Cond {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum Weight {
-    Auto,
     Attention,
     None,
 }
@@ -116,12 +117,6 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             "--condition aerosol: this is a plain dataset (its frames load as clean)".into()
         ));
     }
-    let has_attention = scenes.iter().all(|s| {
-        s.dir
-            .join(Condition::Aerosol.dir_name())
-            .join("attention")
-            .is_dir()
-    });
     let weight = match args.weight {
         Weight::None => false,
         Weight::Attention => {
@@ -131,14 +126,6 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
                 ));
             }
             true
-        }
-        Weight::Auto => {
-            if cond == Condition::Aerosol && !has_attention {
-                ui.warn(
-                    "no attention maps (run `ra6d dehaze`): refining the aerosol depth unweighted",
-                );
-            }
-            cond == Condition::Aerosol && has_attention
         }
     };
     if args.levels.is_empty()

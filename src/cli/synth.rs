@@ -55,6 +55,10 @@ pub struct Args {
     /// Also write the optical depth τ as aerosol/optical_depth/*.exr.
     #[arg(long)]
     write_optical_depth: bool,
+    /// How the train splits look: `plain` (plain backgrounds, no distractors: the paper's
+    /// protocol) or `cluttered` (like the test splits; the seeds stay disjoint).
+    #[arg(long, value_enum, default_value_t = TrainScenesArg::Plain)]
+    train_scenes: TrainScenesArg,
     /// Add an OBJ/PLY object (repeatable; with --name for each).
     #[arg(long = "mesh", value_name = "PATH")]
     meshes: Vec<PathBuf>,
@@ -165,6 +169,10 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         params,
         appearance,
         write_optical_depth: args.write_optical_depth,
+        train_scenes: match args.train_scenes {
+            TrainScenesArg::Plain => ra6d::synth::TrainScenes::Plain,
+            TrainScenesArg::Cluttered => ra6d::synth::TrainScenes::Cluttered,
+        },
         shard: args.shard,
     };
     let bar = ui.progress();
@@ -178,4 +186,10 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         t0.elapsed().as_secs_f64()
     ));
     Ok(Status::Ok)
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum TrainScenesArg {
+    Plain,
+    Cluttered,
 }

@@ -69,6 +69,9 @@ pub struct SynthConfig {
     pub appearance: appearance::AppearanceRanges,
     /// Also write `aerosol/optical_depth/*.exr`.
     pub write_optical_depth: bool,
+    /// How `train*` splits look: plain (the paper's protocol) or cluttered like the test
+    /// splits (their seeds stay disjoint: the split name enters every frame's seed).
+    pub train_scenes: TrainScenes,
     /// The part of the frames to render (the scene JSON files cover every frame whose
     /// record exists, so a last unsharded run completes them once all shards are done).
     pub shard: crate::progress::Shard,
@@ -92,8 +95,26 @@ struct FrameRecord {
     level: f64,
 }
 
-fn split_kind(name: &str) -> SplitKind {
-    if name.starts_with("train") {
+/// How the `train*` splits look.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TrainScenes {
+    /// Plain backgrounds, no distractors (the paper's turntable captures).
+    #[default]
+    Plain,
+    /// Cluttered like the test splits.
+    Cluttered,
+}
+
+/// The scene protocol of a dataset, `<dataset>/scene_protocol.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SceneProtocol {
+    /// How `train*` splits look; every other split is cluttered.
+    pub train_scenes: TrainScenes,
+}
+
+fn split_kind(name: &str, train: TrainScenes) -> SplitKind {
+    if name.starts_with("train") && train == TrainScenes::Plain {
         SplitKind::Train
     } else {
         SplitKind::Test
@@ -664,7 +685,30 @@ pub fn run(cfg: &SynthConfig, progress: &dyn Progress) -> Result<SynthReport> {
         )));
     }
     let assets = assets(cfg)?;
+    // one protocol per dataset: resuming with the other one would mix the two looks
+    let protocol_path = cfg.out.join("scene_protocol.json");
+    let protocol = SceneProtocol {
+        train_scenes: cfg.train_scenes,
+    };
+    if protocol_path.exists() {
+        let old: SceneProtocol = bop::read_json(&protocol_path)?;
+        if old != protocol {
+            return Err(Error::invalid(
+                &protocol_path,
+                "train_scenes",
+                format!(
+                    "the dataset was made with {:?} train scenes, this run asks for {:?} (use another --out)",
+                    old.train_scenes, protocol.train_scenes
+                ),
+            ));
+        }
+    }
     write_models(&cfg.out, &assets)?;
+    let protocol_json = serde_json::to_string_pretty(&protocol).map_err(|source| Error::Json {
+        path: protocol_path.clone(),
+        source,
+    })? + "\n";
+    crate::io::write_bytes_atomic(&protocol_path, protocol_json.as_bytes())?;
     let params_json = serde_json::to_string_pretty(&cfg.params).map_err(|source| Error::Json {
         path: cfg.out.join("aerosol_params.json"),
         source,
@@ -724,7 +768,7 @@ pub fn run(cfg: &SynthConfig, progress: &dyn Progress) -> Result<SynthReport> {
                 target,
                 &others,
                 &planes,
-                split_kind(j.split),
+                split_kind(j.split, cfg.train_scenes),
                 cfg.size,
                 &cfg.params,
                 &cfg.appearance,

@@ -517,3 +517,61 @@ fn appearance_varies_per_frame_and_leaves_geometry_alone() {
     assert!(spread(&warm) > 1.15, "R/B {warm:?}");
     assert!(means.iter().all(|m| (40.0..200.0).contains(m)), "{means:?}");
 }
+
+#[test]
+fn cluttered_train_scenes_are_a_second_protocol() {
+    let t = tempfile::tempdir().unwrap();
+    let (plain, clut) = (t.path().join("plain"), t.path().join("clut"));
+    synth(&plain, "2", &["--splits", "train,test"]);
+    synth(
+        &clut,
+        "2",
+        &["--splits", "train,test", "--train-scenes", "cluttered"],
+    );
+    let protocol = |d: &std::path::Path| {
+        std::fs::read_to_string(d.join("scene_protocol.json"))
+            .unwrap()
+            .replace(char::is_whitespace, "")
+    };
+    assert_eq!(protocol(&plain), r#"{"train_scenes":"plain"}"#);
+    assert_eq!(protocol(&clut), r#"{"train_scenes":"cluttered"}"#);
+    let read = |d: &std::path::Path, split: &str| {
+        std::fs::read(d.join(split).join("000006/clean/rgb/000000.png")).unwrap()
+    };
+    // same test frames; train frames of the same seed, but now cluttered
+    assert_eq!(read(&plain, "test"), read(&clut, "test"));
+    assert_ne!(read(&plain, "train"), read(&clut, "train"));
+    // a cluttered table: the plain table's texture is near-uniform, the cluttered ones
+    // (wood, tiles, cloth) and the distractors are not
+    let spread = |d: &std::path::Path| {
+        let img = ra6d::io::png::read_rgb(&d.join("train/000006/clean/rgb/000001.png")).unwrap();
+        let y: Vec<f64> = img
+            .data()
+            .chunks(3)
+            .map(|c| f64::from(c[0]) + f64::from(c[1]) + f64::from(c[2]))
+            .collect();
+        let w = img.width();
+        y.chunks(w)
+            .flat_map(|r| r.windows(2).map(|p| (p[1] - p[0]).abs()))
+            .sum::<f64>()
+            / y.len() as f64
+    };
+    assert!(spread(&clut) > spread(&plain));
+    // resuming a dataset with the other protocol is refused before anything is written
+    let o = crate::util::ra6d(&[
+        "synth",
+        "--out",
+        s(&plain),
+        "--objects",
+        "cat,ballvalve",
+        "--frames",
+        "3",
+        "--size",
+        "160x120",
+        "--train-scenes",
+        "cluttered",
+    ]);
+    o.expect_code(2);
+    assert!(o.stderr.contains("scene_protocol.json"), "{}", o.stderr);
+    assert!(!plain.join("train/000006/clean/rgb/000002.png").exists());
+}
