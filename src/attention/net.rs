@@ -335,6 +335,35 @@ pub struct TrainConfig {
     /// training pairs consistently ask it to (absent: 0).
     #[serde(default)]
     pub prior_weight: f64,
+    /// The learning rate over the run (absent: constant).
+    #[serde(default)]
+    pub lr_schedule: LrSchedule,
+}
+
+/// How the learning rate changes over a `train-dehaze` run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LrSchedule {
+    /// `lr` throughout.
+    #[default]
+    Constant,
+    /// Cosine decay from `lr` to 1 % of it at the last step (as `ra6d train`), so that
+    /// the last epochs settle instead of jumping between checkpoints.
+    Cosine,
+}
+
+impl LrSchedule {
+    /// The rate at `step` of `total` for peak `lr`.
+    pub fn at(self, lr: f64, step: usize, total: usize) -> f64 {
+        match self {
+            LrSchedule::Constant => lr,
+            LrSchedule::Cosine => {
+                let t = step as f64 / total.saturating_sub(1).max(1) as f64;
+                let lo = 0.01 * lr;
+                lo + 0.5 * (lr - lo) * (1.0 + (std::f64::consts::PI * t.min(1.0)).cos())
+            }
+        }
+    }
 }
 
 impl Default for TrainConfig {
@@ -349,6 +378,7 @@ impl Default for TrainConfig {
             augment: Augment::default(),
             transmission_weight: 0.5,
             prior_weight: 0.01,
+            lr_schedule: LrSchedule::Cosine,
         }
     }
 }
@@ -799,9 +829,10 @@ pub fn train(
         losses: Vec::new(),
     };
     let mut csv = String::from("epoch,loss\n");
+    let steps_total = cfg.epochs * cfg.steps_per_epoch;
     for epoch in 0..cfg.epochs {
         let mut total = 0.0;
-        for _ in 0..cfg.steps_per_epoch {
+        for step in 0..cfg.steps_per_epoch {
             let cr = crops(&data, cfg, with_prior, &mut rng, &dev);
             let o = net.forward(cr.hazy, Some(cr.airlight), cr.prior);
             let mut loss = loss_fn.forward(o.restored, cr.clean).mean()
@@ -820,7 +851,10 @@ pub fn train(
             }
             total += f64::from(loss.clone().into_scalar::<f32>());
             let grads = GradientsParams::from_grads(loss.backward(), &net);
-            net = optim.step(cfg.lr, net, grads);
+            let lr = cfg
+                .lr_schedule
+                .at(cfg.lr, epoch * cfg.steps_per_epoch + step, steps_total);
+            net = optim.step(lr, net, grads);
         }
         let mean = total / cfg.steps_per_epoch as f64;
         info.epochs_done = epoch + 1;
@@ -1120,6 +1154,16 @@ mod tests {
             let a = [0.7f32, 0.8, 0.9][(i / plane) % 3];
             assert!((ji - ((xi - a) / t + a)).abs() < 1e-5);
         }
+    }
+
+    #[test]
+    fn cosine_schedule_runs_from_lr_to_one_percent() {
+        let c = LrSchedule::Cosine;
+        assert_eq!(c.at(0.5, 0, 101), 0.5);
+        assert!((c.at(0.5, 100, 101) - 0.005).abs() < 1e-12);
+        // halfway: the mean of the two ends
+        assert!((c.at(0.5, 50, 101) - 0.2525).abs() < 1e-12);
+        assert_eq!(LrSchedule::Constant.at(0.5, 70, 101), 0.5);
     }
 
     #[test]

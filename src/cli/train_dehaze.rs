@@ -1,7 +1,7 @@
 //! `ra6d train-dehaze`: train the SCANet-style dehazing network on a split's pairs.
 
 use super::{Status, Ui};
-use ra6d::attention::net::{train, Augment, NetConfig, TrainConfig, TransmissionPrior};
+use ra6d::attention::net::{train, Augment, LrSchedule, NetConfig, TrainConfig, TransmissionPrior};
 use ra6d::dataset::Dataset;
 use std::path::PathBuf;
 
@@ -50,6 +50,10 @@ pub struct Args {
     /// (mean squared logit correction); 0 turns it off.
     #[arg(long, default_value_t = TrainConfig::default().prior_weight)]
     prior_weight: f64,
+    /// The learning rate over the run: `cosine` (decay to 1 % of --lr at the last step)
+    /// or `constant`.
+    #[arg(long, value_enum, default_value_t = Schedule::Cosine)]
+    lr_schedule: Schedule,
     /// Train without augmentation (one camera response, full-resolution crops only).
     #[arg(long)]
     no_augment: bool,
@@ -68,6 +72,12 @@ pub struct Args {
     /// Output model directory.
     #[arg(long)]
     out: PathBuf,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Schedule {
+    Constant,
+    Cosine,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -111,6 +121,10 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         augment,
         transmission_weight: args.transmission_weight,
         prior_weight: args.prior_weight,
+        lr_schedule: match args.lr_schedule {
+            Schedule::Constant => LrSchedule::Constant,
+            Schedule::Cosine => LrSchedule::Cosine,
+        },
     };
     let t0 = std::time::Instant::now();
     let info = train(
