@@ -26,8 +26,9 @@ pub struct Args {
     /// The split the estimates are for.
     #[arg(long, default_value = "test")]
     split: String,
-    /// Whose depth to fit: default the predictions' sidecar `condition`; on a plain
-    /// dataset, the frames there are (clean).
+    /// Whose depth to fit: default the predictions' sidecar `condition`. A plain dataset
+    /// has one set of frames, refined whatever the condition (say `aerosol` for real
+    /// aerosol captures; default then clean); the output records the condition.
     #[arg(long, value_enum)]
     condition: Option<Cond>,
     /// The estimates (BOP results CSV).
@@ -112,11 +113,8 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             args.predictions.display()
         ))),
     };
-    if cond == Condition::Aerosol && !paired {
-        anyhow::bail!(ra6d::Error::Usage(
-            "--condition aerosol: this is a plain dataset (its frames load as clean)".into()
-        ));
-    }
+    // a plain dataset has one set of frames: real aerosol captures are refined there as
+    // aerosol (the condition is what the output records), clean captures as clean
     let weight = match args.weight {
         Weight::None => false,
         Weight::Attention => {
