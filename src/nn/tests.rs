@@ -511,3 +511,65 @@ fn ground_truth_labels_and_noisy_offsets_vote_to_99_percent() {
     eprintln!("GT labels, σ = 1 cm offsets: {correct}/{total} correct");
     assert!(acc >= 0.99, "accuracy {acc} ({correct}/{total})");
 }
+
+/// Adam's moments survive a checkpoint: 3 steps straight equal 1 step, a save of the
+/// weights (burnpack, which keeps parameter ids) and of the optimiser, a load into a new
+/// network and optimiser, then 2 steps.
+#[test]
+fn optimizer_state_round_trips_through_a_checkpoint() {
+    use burn::optim::{AdamConfig, GradientsParams};
+    let cfg = PoseNetConfig::tiny();
+    let (s, t) = sample(0, true);
+    let step = |net: PoseNet, opt: &mut burn::optim::ModuleOptimizer, ad: &Device| {
+        let out = net.forward(&data::batch(&[&s], ad));
+        let l = kp_losses(&out, &s.labels, &t.kp, &t.ctr, 1, cfg.points, ad);
+        let loss = l.seg * 2.0 + l.kp + l.ctr;
+        let g = GradientsParams::from_grads(loss.backward(), &net);
+        opt.step(5e-3, net, g)
+    };
+    // split: checkpoint after step 1; fresh: then forget the moments (the control)
+    let run = |split: bool, fresh_moments: bool| -> Vec<f32> {
+        let base = Device::flex();
+        base.seed(11);
+        let ad = base.clone().autodiff();
+        let mut net = PoseNet::new(&cfg, 10, 2, &ad);
+        let mut opt = AdamConfig::new().init();
+        net = step(net, &mut opt, &ad);
+        if split {
+            let dir = tempfile::tempdir().unwrap();
+            super::train::save_optimizer_state(dir.path(), &net, &opt).unwrap();
+            let fresh = PoseNet::new(&cfg, 10, 2, &ad);
+            let (n2, o2) = super::train::load_optimizer_state(dir.path(), fresh).unwrap();
+            net = n2;
+            opt = if fresh_moments {
+                AdamConfig::new().init()
+            } else {
+                o2
+            };
+        }
+        net = step(net, &mut opt, &ad);
+        net = step(net, &mut opt, &ad);
+        let out = net.valid().forward(&data::batch(&[&s], &base));
+        out.kp
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap()
+    };
+    let worst = |a: &[f32], b: &[f32]| {
+        assert_eq!(a.len(), b.len());
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f32::max)
+    };
+    let straight = run(false, false);
+    let resumed = run(true, false);
+    assert!(
+        worst(&straight, &resumed) == 0.0,
+        "largest difference {}",
+        worst(&straight, &resumed)
+    );
+    // without the moments the run goes elsewhere: the comparison above can fail
+    assert!(worst(&straight, &run(true, true)) > 1e-6);
+}

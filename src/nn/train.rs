@@ -5,8 +5,10 @@
 //! network steps, since Flex leaves part of the CPU idle. Every epoch draws new points
 //! with a seed from (seed, epoch, frame), so a run is deterministic for a seed on one
 //! thread. A checkpoint (weights, `config.json`, `train_log.csv`) is written after every
-//! epoch; `resume` continues from it (the weights and the schedule; Adam's moments start
-//! afresh).
+//! epoch, with Adam's state in `optimizer/` (weights as burnpack, which keeps the parameter
+//! ids the moments are keyed by, the optimiser record, and the epoch they belong to);
+//! `resume` continues from it — weights, schedule and moments — so that an interrupted run
+//! reaches its planned end as an uninterrupted one would.
 
 use super::config::{PoseNetConfig, Role, TrainConfig};
 use super::data::{self, Frame, ObjectSet, Sample, Targets, View};
@@ -460,6 +462,7 @@ pub fn train(
         parameters: 0,
         precise_bn: false,
     };
+    let mut resumed_optim = None;
     let mut net = if opts.resume && opts.out.join("config.json").exists() {
         let (prev, n) = model::load(&opts.out, &ad)?;
         if prev.net != cfg
@@ -476,7 +479,27 @@ pub fn train(
         info.epochs_done = prev.epochs_done;
         info.history = prev.history;
         info.precise_bn = prev.precise_bn;
-        log(&format!("resuming after epoch {}", info.epochs_done));
+        // Adam's moments, when the checkpoint's optimiser state is of the same epoch
+        let stamp = opts.out.join(OPTIMIZER_DIR).join("epoch.txt");
+        let same_epoch = std::fs::read_to_string(&stamp)
+            .ok()
+            .and_then(|t| t.trim().parse::<usize>().ok())
+            == Some(info.epochs_done);
+        let n = if same_epoch {
+            let (n, o) = load_optimizer_state(&opts.out, n)?;
+            resumed_optim = Some(o);
+            log(&format!(
+                "resuming after epoch {} with Adam's moments",
+                info.epochs_done
+            ));
+            n
+        } else {
+            log(&format!(
+                "resuming after epoch {} (no optimiser state of that epoch: Adam starts afresh)",
+                info.epochs_done
+            ));
+            n
+        };
         n
     } else if let (Some(_), false) = (&teacher_info, tc.variant.from_scratch) {
         let (_, n) = model::load(opts.teacher.as_ref().expect("teacher"), &ad)?;
@@ -489,7 +512,7 @@ pub fn train(
         "{} network, {} parameters, {} point channels, objects {:?}",
         cfg.preset, info.parameters, in_dim, objects_ids
     ));
-    let mut optim = AdamConfig::new().init();
+    let mut optim = resumed_optim.unwrap_or_else(|| AdamConfig::new().init());
     let per_epoch = set.len().div_ceil(tc.batch);
     let total = per_epoch * tc.epochs;
     let n = cfg.points;
@@ -628,6 +651,11 @@ pub fn train(
         info.history.push(entry);
         info.epochs_done = epoch + 1;
         model::save(&opts.out, &info, &net.valid())?;
+        // the optimiser state, stamped with its epoch last
+        let stamp = opts.out.join(OPTIMIZER_DIR).join("epoch.txt");
+        let _ = std::fs::remove_file(&stamp);
+        save_optimizer_state(&opts.out, &net, &optim)?;
+        crate::io::write_bytes_atomic(&stamp, format!("{}\n", epoch + 1).as_bytes())?;
     }
     if info.epochs_done == tc.epochs && !info.precise_bn {
         net = precise_bn(net, &set, &cfg, &tc, &objects, with_attention, &ad, log);
@@ -635,6 +663,69 @@ pub fn train(
         model::save(&opts.out, &info, &net.valid())?;
     }
     Ok(info)
+}
+
+/// The folder of a checkpoint's optimiser state inside a model directory.
+pub const OPTIMIZER_DIR: &str = "optimizer";
+
+/// Writes Adam's state beside a checkpoint: the weights again as burnpack (which keeps
+/// the parameter ids the moments are keyed by; safetensors does not) and the optimiser
+/// record, each written to a temporary name and renamed.
+pub fn save_optimizer_state(
+    dir: &std::path::Path,
+    net: &PoseNet,
+    optim: &burn::optim::ModuleOptimizer,
+) -> Result<()> {
+    use burn::store::{BurnpackStore, ModuleSnapshot};
+    let d = dir.join(OPTIMIZER_DIR);
+    std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+    let (w, o) = (d.join("weights.bpk"), d.join("adam.bpk"));
+    let (wt, ot) = (d.join(".weights.bpk.tmp"), d.join(".adam.bpk.tmp"));
+    net.valid()
+        .save_into(
+            &mut BurnpackStore::from_file(&wt)
+                .auto_extension(false)
+                .overwrite(true),
+        )
+        .map_err(|e| Error::invalid(&w, "weights", e.to_string()))?;
+    optim
+        .save(&ot)
+        .map_err(|e| Error::invalid(&o, "optimizer", format!("{e:?}")))?;
+    std::fs::rename(&wt, &w).map_err(|e| Error::io(&w, e))?;
+    std::fs::rename(&ot, &o).map_err(|e| Error::io(&o, e))
+}
+
+/// Reads what [`save_optimizer_state`] wrote into `net` (weights and parameter ids) and a
+/// fresh Adam.
+pub fn load_optimizer_state(
+    dir: &std::path::Path,
+    mut net: PoseNet,
+) -> Result<(PoseNet, burn::optim::ModuleOptimizer)> {
+    use burn::optim::AdamConfig;
+    use burn::store::{BurnpackStore, ModuleSnapshot};
+    let d = dir.join(OPTIMIZER_DIR);
+    let (w, o) = (d.join("weights.bpk"), d.join("adam.bpk"));
+    // read into memory: the next checkpoint replaces these files
+    let bytes = |p: &std::path::Path| -> Result<burn::tensor::Bytes> {
+        Ok(burn::tensor::Bytes::from_bytes_vec(
+            std::fs::read(p).map_err(|e| Error::io(p, e))?,
+        ))
+    };
+    let res = net
+        .load_from(&mut BurnpackStore::from_bytes(Some(bytes(&w)?)))
+        .map_err(|e| Error::invalid(&w, "weights", e.to_string()))?;
+    if !res.missing.is_empty() || !res.errors.is_empty() {
+        return Err(Error::invalid(
+            &w,
+            "weights",
+            "do not match the checkpoint's network",
+        ));
+    }
+    let optim = AdamConfig::new()
+        .init()
+        .from_bytes(bytes(&o)?)
+        .map_err(|e| Error::invalid(&o, "optimizer", format!("{e:?}")))?;
+    Ok((net, optim))
 }
 
 /// Batches of the final re-estimation of the batch-norm statistics.
