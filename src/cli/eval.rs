@@ -130,16 +130,28 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     // Read every input before computing or writing anything.
     let mut inputs = Vec::new();
     let mut unchecked = Vec::new();
+    // the split's GT fingerprint, computed for the first sidecar that has one
+    let mut fingerprint: Option<String> = None;
     for f in &files {
         let set = results::read_estimates(f, rotations)?;
         for w in &set.warnings {
             ui.warn(w);
         }
-        match results::Sidecar::read(f)? {
-            Some(side) => side.check_matches(f, &ds, &args.split)?,
+        let meta = results::read_sidecar(f)?;
+        match &meta {
+            Some(m) => results::Sidecar::from_map(m.clone(), f)?.check_matches(
+                f,
+                &ds,
+                &args.split,
+                || {
+                    if fingerprint.is_none() {
+                        fingerprint = Some(results::gt_fingerprint(&ds, &args.split)?);
+                    }
+                    Ok(fingerprint.clone().unwrap_or_default())
+                },
+            )?,
             None => unchecked.push(f.clone()),
         }
-        let meta = results::read_sidecar(f)?;
         inputs.push((f.clone(), set.estimates, meta));
     }
     let req = EvalRequest {

@@ -92,7 +92,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     }
     let side = Sidecar::read(&args.predictions)?;
     if let Some(s) = &side {
-        s.check_matches(&args.predictions, &ds, &args.split)?;
+        s.check_matches(&args.predictions, &ds, &args.split, || {
+            results::gt_fingerprint(&ds, &args.split)
+        })?;
     }
     let scenes = ds.scenes(&args.split)?;
     let paired = scenes

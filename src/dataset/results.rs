@@ -238,11 +238,20 @@ impl Sidecar {
 
     /// Reads the sidecar of a results file, when there is one.
     pub fn read(results: &Path) -> Result<Option<Sidecar>> {
-        let p = sidecar_path(results);
-        if !p.exists() {
-            return Ok(None);
-        }
-        super::bop::read_json(&p).map(Some)
+        read_sidecar(results)?
+            .map(|m| Sidecar::from_map(m, results))
+            .transpose()
+    }
+
+    /// The typed view of a sidecar read by [`read_sidecar`] (of `results`).
+    pub fn from_map(
+        m: serde_json::Map<String, serde_json::Value>,
+        results: &Path,
+    ) -> Result<Sidecar> {
+        serde_json::from_value(serde_json::Value::Object(m)).map_err(|source| Error::Json {
+            path: sidecar_path(results),
+            source,
+        })
     }
 
     /// Writes it beside `results` (atomically, pretty JSON).
@@ -255,10 +264,17 @@ impl Sidecar {
         crate::io::write_bytes_atomic(&p, (json + "\n").as_bytes())
     }
 
-    /// Checks that estimates with this sidecar belong to `split` of `ds`: the error names
-    /// the sidecar and the field that differs. A sidecar without the fields (schema 1)
-    /// passes.
-    pub fn check_matches(&self, results: &Path, ds: &super::Dataset, split: &str) -> Result<()> {
+    /// Checks that estimates with this sidecar belong to `split` of `ds`, whose
+    /// [`gt_fingerprint`] `here` gives (called only when the sidecar has one, so that
+    /// callers checking several files compute it once): the error names the sidecar and
+    /// the field that differs. A sidecar without the fields (schema 1) passes.
+    pub fn check_matches(
+        &self,
+        results: &Path,
+        ds: &super::Dataset,
+        split: &str,
+        here: impl FnOnce() -> Result<String>,
+    ) -> Result<()> {
         let p = sidecar_path(results);
         if let Some(s) = &self.split {
             if s != split {
@@ -270,7 +286,7 @@ impl Sidecar {
             }
         }
         if let Some(f) = &self.gt_fingerprint {
-            let here = gt_fingerprint(ds, split)?;
+            let here = here()?;
             if *f != here {
                 return Err(Error::invalid(
                     &p,
