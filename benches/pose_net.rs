@@ -54,9 +54,9 @@ fn bench(c: &mut Criterion) {
         let mut rng = data::rng_for(0, 0, 0);
         let px = data::choose_pixels(&view.depth, None, cfg.points, &mut rng).unwrap();
         g.bench_function(format!("{}/inputs", cfg.preset), |b| {
-            b.iter(|| data::build_sample(&cfg, &view, &k, &px, &[], true))
+            b.iter(|| data::build_sample(&cfg, &view, &k, &px, &[], true, [0.0; 3]))
         });
-        let sample = data::build_sample(&cfg, &view, &k, &px, &[], true);
+        let sample = data::build_sample(&cfg, &view, &k, &px, &[], true, [0.0; 3]);
         g.bench_function(format!("{}/forward", cfg.preset), |b| {
             b.iter(|| {
                 let out = net.forward(&data::batch(&[&sample], &dev));

@@ -434,7 +434,7 @@ fn link_or_copy(src: &Path, dst: &Path) -> Result<bool> {
 
 /// Links (`link`) or copies every file of `src` (recursively) into `dst`; returns the
 /// number linked. An existing file of `dst` is kept.
-fn link_tree(src: &Path, dst: &Path, link: bool) -> Result<usize> {
+pub(crate) fn link_tree(src: &Path, dst: &Path, link: bool) -> Result<usize> {
     let mut linked = 0;
     let mut entries: Vec<PathBuf> = std::fs::read_dir(src)
         .map_err(|e| Error::io(src, e))?

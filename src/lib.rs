@@ -17,6 +17,7 @@
 pub mod agp;
 pub mod attention;
 pub mod camera;
+pub mod composite;
 pub mod correlate;
 pub mod dataset;
 pub mod error;

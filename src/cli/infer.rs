@@ -53,6 +53,17 @@ pub struct Args {
     /// Output CSV.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Two-stage models: also check the stages against the ground truth and write JSON
+    /// to this file — the localiser's recall (centre within 0.25 × diameter), its mean
+    /// centre error, and the share of each crop's points on its object, per object and
+    /// overall (instances with visib_fract ≥ 0.1).
+    #[arg(long, value_name = "FILE")]
+    stage_report: Option<PathBuf>,
+    /// Diagnostics (two-stage models): run the second stage on the ground-truth centres
+    /// instead of the localiser's, to measure the pose stage alone. Not a method: the
+    /// sidecar's method name says so.
+    #[arg(long)]
+    oracle_centres: bool,
 }
 
 fn model_name(dir: &Path) -> String {
@@ -79,6 +90,12 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let mut pred = Predictor::load(&args.model, &ds, &args.device)?;
     if let Some(n) = args.points {
         pred.set_points(n)?;
+    }
+    if args.oracle_centres {
+        if pred.localiser.is_none() {
+            anyhow::bail!("--oracle-centres needs a two-stage model (with a localiser)");
+        }
+        pred.oracle_centres = true;
     }
     let objects = match &args.objects {
         Some(s) => {
@@ -120,6 +137,53 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         pred.info.method_name(),
         frames.len()
     ));
+    if let Some(path) = &args.stage_report {
+        use rayon::prelude::*;
+        let per: Vec<_> = frames
+            .par_iter()
+            .map(|f| pred.check_stages(f, args.seed, 0.1))
+            .collect::<ra6d::Result<_>>()?;
+        let mut by_obj: std::collections::BTreeMap<u32, ra6d::nn::infer::StageCheck> =
+            Default::default();
+        let mut total = ra6d::nn::infer::StageCheck::default();
+        for m in per {
+            for (o, c) in m {
+                by_obj.entry(o).or_default().add(&c);
+                total.add(&c);
+            }
+        }
+        let row = |c: &ra6d::nn::infer::StageCheck| {
+            serde_json::json!({
+                "instances": c.instances,
+                "localised": c.localised,
+                "recall": c.recall(),
+                "mean_centre_error_over_diameter": c.centre_err_sum / c.matched.max(1) as f64,
+                "crops": c.crops,
+                "share_on_object": c.share(),
+            })
+        };
+        let objects: serde_json::Map<String, serde_json::Value> = by_obj
+            .iter()
+            .map(|(o, c)| (ds.object_name(*o), row(c)))
+            .collect();
+        let v = serde_json::json!({
+            "schema_version": 1,
+            "model": args.model.display().to_string(),
+            "split": split,
+            "frames": frames.len(),
+            "recall_threshold": "centre within 0.25 × diameter",
+            "overall": row(&total),
+            "objects": objects,
+        });
+        ra6d::io::write_bytes_atomic(path, serde_json::to_string_pretty(&v)?.as_bytes())?;
+        ui.info(format!(
+            "stages: localiser recall {:.1} % ({} of {}), share of crop points on the object {:.1} %",
+            100.0 * total.recall(),
+            total.localised,
+            total.instances,
+            100.0 * total.share()
+        ));
+    }
     let bar = ui.progress();
     let mut rep = infer_frames(&pred, &frames, jobs, args.seed, &bar)?;
     let refined = if args.refine {
@@ -168,8 +232,12 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     }
     ra6d::dataset::results::write_estimates(&out, &rep.estimates)?;
     let v = &pred.info.train.variant;
-    let mut sidecar =
-        ra6d::dataset::results::Sidecar::new(&pred.info.method_name(), condition, &ds, &split)?;
+    let method = if args.oracle_centres {
+        format!("{} (GT centres, diagnostic)", pred.info.method_name())
+    } else {
+        pred.info.method_name()
+    };
+    let mut sidecar = ra6d::dataset::results::Sidecar::new(&method, condition, &ds, &split)?;
     let extra = serde_json::json!({
         "model": args.model.display().to_string(),
         "model_config": pred.info.net,
@@ -209,13 +277,13 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     sidecar.write(&out)?;
     let t = rep.mean;
     ui.info(format!(
-        "{}: {} estimates for {} frames ({} without), {:.1} frames/s; per frame ms: read {:.1}, dehaze {:.1}, agp {:.1}, network {:.1}, voting {:.1}, fit {:.2}, total {:.1}",
+        "{}: {} estimates for {} frames ({} without), {:.1} frames/s; per frame ms: read {:.1}, dehaze {:.1}, localise {:.1}, agp {:.1}, network {:.1}, voting {:.1}, fit {:.2}, total {:.1}",
         out.display(),
         rep.estimates.len(),
         rep.frames,
         rep.empty,
         rep.frames as f64 / rep.wall_s.max(1e-9),
-        t.read, t.dehaze, t.agp, t.network, t.voting, t.fit, t.total
+        t.read, t.dehaze, t.localise, t.agp, t.network, t.voting, t.fit, t.total
     ));
     println!("{}", out.display());
     Ok(Status::Ok)

@@ -2,6 +2,7 @@
 //! bars and output helpers. Data goes to stdout; logs, warnings and progress to stderr.
 
 mod agp;
+mod composite;
 mod correlate;
 mod dehaze;
 mod demo;
@@ -68,6 +69,8 @@ enum Command {
     Synth(synth::Args),
     /// Put synthetic steam on a real (plain BOP) dataset, writing the paired layout.
     Fog(fog::Args),
+    /// Paste training objects onto cluttered frames, z-tested (FFB6D's fused images).
+    Composite(composite::Args),
     /// Draw a contact sheet of frames (clean vs aerosol RGB, depth, optical depth).
     Sheet(sheet::Args),
     /// Restored images and attention maps (network, DCP, CAP or the pair target).
@@ -144,6 +147,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         Command::Inspect(a) => inspect::run(a, ui),
         Command::Synth(a) => synth::run(a, ui),
         Command::Fog(a) => fog::run(a, ui),
+        Command::Composite(a) => composite::run(a, ui),
         Command::Sheet(a) => sheet::run(a, ui),
         Command::Dehaze(a) => dehaze::run(a, ui),
         Command::Train(a) => train::run(a, ui),

@@ -9,7 +9,8 @@ use serde::{Deserialize, Serialize};
 pub struct PoseNetConfig {
     /// Preset name (`paper`, `cpu`, or `custom`).
     pub preset: String,
-    /// Network image = frame × this scale (1 = full 640×480).
+    /// Network image = frame × this scale (1 = full 640×480); for a crop model, the scale
+    /// of the image its crops are resampled from (students dehaze at this scale).
     pub image_scale: f64,
     /// Points per cloud (N).
     pub points: usize,
@@ -33,6 +34,44 @@ pub struct PoseNetConfig {
     pub head_width: usize,
     /// Keypoints per object (FFB6D: 8).
     pub keypoints: usize,
+    /// Zoom-in (the second stage): the network sees a metric crop around each localised
+    /// object, resampled to a square image; `None`: the whole frame (the localiser, and
+    /// models made before the two stages).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crop: Option<CropConfig>,
+    /// The offset heads predict the keypoint's (and centre's) position relative to the
+    /// cloud's origin, and the point's own position is subtracted from it: offset =
+    /// head − xyz. Without it (FFB6D, models made before), the network has to carry every
+    /// point's position through to its head, which the `cpu` network did not learn (its
+    /// keypoint loss stayed above that of a per-frame constant offset).
+    #[serde(default)]
+    pub offset_skip: bool,
+}
+
+/// The second stage's crop: side = `scale` × the object's projected diameter around its
+/// 3-D centre, resampled to `size` × `size`; jittered in training (GDR-Net's dynamic
+/// zoom-in).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CropConfig {
+    /// Side of the network image (px).
+    pub size: usize,
+    /// Crop side / the projected diameter.
+    pub scale: f64,
+    /// Training: side × [1 − s, 1 + s].
+    pub jitter_scale: f64,
+    /// Training: centre shifted by up to ± this × the projected diameter per axis.
+    pub jitter_shift: f64,
+}
+
+impl Default for CropConfig {
+    fn default() -> Self {
+        CropConfig {
+            size: 96,
+            scale: 1.2,
+            jitter_scale: 0.25,
+            jitter_shift: 0.25,
+        }
+    }
 }
 
 /// Stride (relative to the network image) of the RGB encoder stages.
@@ -59,14 +98,40 @@ impl PoseNetConfig {
             rgb_up_widths: [256, 64, 64, 64],
             head_width: 128,
             keypoints: 8,
+            crop: None,
+            offset_skip: false,
         }
     }
 
-    /// The CPU network: quarter-resolution image (160×120 from 640×480), N = 2,048,
-    /// RandLA 16/32/64/128, RGB 16/32/64 + PSP 96, one basic block per stage.
+    /// The CPU pose network (second stage): a metric crop around each localised object,
+    /// its depth cut from the full-resolution frame, its RGB from the half-resolution
+    /// image (where students dehaze) resampled to 96×96, N = 2,048 points drawn in it, RandLA 16/32/64/128, RGB 16/32/64 + PSP 96, one basic block per stage.
     pub fn cpu() -> Self {
         PoseNetConfig {
             preset: "cpu".into(),
+            image_scale: 0.5,
+            points: 2048,
+            knn: 16,
+            sub_ratio: 4,
+            point_fc0: 8,
+            point_widths: [16, 32, 64, 128],
+            rgb_stem: 16,
+            rgb_widths: [16, 32, 64, 96],
+            rgb_blocks: [1, 1, 2],
+            rgb_up_widths: [64, 32, 32, 32],
+            head_width: 64,
+            keypoints: 8,
+            crop: Some(CropConfig::default()),
+            offset_skip: true,
+        }
+    }
+
+    /// The first stage on the CPU, the localiser: the whole frame at quarter resolution
+    /// (160×120 from 640×480), N = 2,048, RandLA 16/32/64/128, RGB 16/32/64 + PSP 96,
+    /// one basic block per stage (the `cpu` preset before the two stages).
+    pub fn localiser() -> Self {
+        PoseNetConfig {
+            preset: "localiser".into(),
             image_scale: 0.25,
             points: 2048,
             knn: 16,
@@ -79,6 +144,8 @@ impl PoseNetConfig {
             rgb_up_widths: [64, 32, 32, 32],
             head_width: 64,
             keypoints: 8,
+            crop: None,
+            offset_skip: false,
         }
     }
 
@@ -98,6 +165,32 @@ impl PoseNetConfig {
             rgb_up_widths: [8, 8, 4, 4],
             head_width: 8,
             keypoints: 8,
+            crop: None,
+            offset_skip: false,
+        }
+    }
+
+    /// A very small crop network for tests (32×32 crops).
+    pub fn tiny_crop() -> Self {
+        PoseNetConfig {
+            preset: "tiny-crop".into(),
+            image_scale: 1.0,
+            points: 256,
+            knn: 8,
+            sub_ratio: 4,
+            point_fc0: 4,
+            point_widths: [4, 8, 8, 8],
+            rgb_stem: 4,
+            rgb_widths: [4, 8, 8, 8],
+            rgb_blocks: [1, 1, 1],
+            rgb_up_widths: [8, 8, 4, 4],
+            head_width: 8,
+            keypoints: 8,
+            crop: Some(CropConfig {
+                size: 32,
+                ..CropConfig::default()
+            }),
+            offset_skip: true,
         }
     }
 
@@ -107,6 +200,8 @@ impl PoseNetConfig {
             "paper" => Some(Self::paper()),
             "cpu" => Some(Self::cpu()),
             "tiny" => Some(Self::tiny()),
+            "localiser" => Some(Self::localiser()),
+            "tiny-crop" => Some(Self::tiny_crop()),
             _ => None,
         }
     }

@@ -33,6 +33,9 @@ pub struct ObjectSet {
     pub keypoints: Vec<Vec<[f64; 3]>>,
     /// Bbox centre of each object (m).
     pub centres: Vec<[f64; 3]>,
+    /// Diameter of each object (m), from `models_info.json` (twice the farthest keypoint
+    /// from the centre where the dataset has none).
+    pub diameters: Vec<f64>,
 }
 
 impl ObjectSet {
@@ -41,7 +44,7 @@ impl ObjectSet {
         let path = ds.keypoints_path();
         let all: std::collections::BTreeMap<u32, crate::synth::Keypoints> =
             crate::dataset::bop::read_id_map(&path)?;
-        let mut keypoints = Vec::new();
+        let mut keypoints: Vec<Vec<[f64; 3]>> = Vec::new();
         let mut centres = Vec::new();
         for id in ids {
             let k = all.get(id).ok_or_else(|| {
@@ -62,10 +65,37 @@ impl ObjectSet {
             );
             centres.push(k.center.map(|v| v / 1000.0));
         }
+        let info = ds.models_info_path();
+        let info = if info.exists() {
+            Some(crate::dataset::bop::read_models_info(&info)?)
+        } else {
+            None
+        };
+        let diameters = ids
+            .iter()
+            .zip(keypoints.iter().zip(&centres))
+            .map(|(id, (kps, c))| {
+                info.as_ref()
+                    .and_then(|m| m.get(id))
+                    .map(|m| m.diameter / 1000.0)
+                    .unwrap_or_else(|| {
+                        2.0 * kps
+                            .iter()
+                            .map(|p: &[f64; 3]| {
+                                ((p[0] - c[0]).powi(2)
+                                    + (p[1] - c[1]).powi(2)
+                                    + (p[2] - c[2]).powi(2))
+                                .sqrt()
+                            })
+                            .fold(0.0, f64::max)
+                    })
+            })
+            .collect();
         Ok(ObjectSet {
             ids: ids.to_vec(),
             keypoints,
             centres,
+            diameters,
         })
     }
 
@@ -101,6 +131,42 @@ pub struct Frame {
     pub poses: Vec<(usize, Pose)>,
 }
 
+/// Class map and GT poses by class of a frame.
+pub type Labels = (Vec<u8>, Vec<(usize, Pose)>);
+
+/// Reads the class map (from `mask_visib`) and the GT poses by class of a frame's
+/// instances of `objects`.
+pub fn read_labels(
+    f: &crate::dataset::FrameRef,
+    gt: &[crate::dataset::bop::GtEntry],
+    objects: &ObjectSet,
+    size: crate::image::ImageSize,
+) -> crate::Result<Labels> {
+    let mut labels = vec![0u8; size.area()];
+    let mut poses = Vec::new();
+    for (k, e) in gt.iter().enumerate() {
+        let Some(cls) = objects.class_of(e.obj_id) else {
+            continue;
+        };
+        let path = f.scene.mask_visib_path(f.im_id, k);
+        let mask = crate::io::png::read_mask(&path)?;
+        if mask.size() != size {
+            return Err(crate::Error::invalid(
+                &path,
+                "size",
+                format!("{} differs from the depth ({size})", mask.size()),
+            ));
+        }
+        for (l, &m) in labels.iter_mut().zip(mask.data()) {
+            if m > 0 {
+                *l = cls as u8;
+            }
+        }
+        poses.push((cls, e.pose()));
+    }
+    Ok((labels, poses))
+}
+
 /// A sample: what one frame gives the network.
 #[derive(Debug, Clone)]
 pub struct Sample {
@@ -122,6 +188,9 @@ pub struct Sample {
     pub pyramid: Pyramid,
     /// Class of every point.
     pub labels: Vec<u8>,
+    /// What was subtracted from every position (m, camera frame): the crop's 3-D centre
+    /// for a crop model, 0 for the whole frame.
+    pub origin: [f32; 3],
 }
 
 /// Targets of one sample.
@@ -186,7 +255,14 @@ pub fn augment(img: &RgbImage, rng: &mut impl Rng) -> RgbImage {
 
 /// Positions of the pixels of a stride-`stride` feature map over a `net`-sized image:
 /// each pixel takes the depth at the centre of its footprint in the full frame.
-pub fn pixel_grid(depth: &DepthMap, k: &Intrinsics, net: ImageSize, stride: usize) -> PixelGrid {
+/// Positions are relative to `origin` (pixels without depth sit at the camera).
+pub fn pixel_grid(
+    depth: &DepthMap,
+    k: &Intrinsics,
+    net: ImageSize,
+    stride: usize,
+    origin: [f32; 3],
+) -> PixelGrid {
     let (gw, gh) = (
         stride_size(net.width, stride),
         stride_size(net.height, stride),
@@ -206,9 +282,13 @@ pub fn pixel_grid(depth: &DepthMap, k: &Intrinsics, net: ImageSize, stride: usiz
             match depth.mm(u as usize, v as usize) {
                 Some(z) if z > 0.0 => {
                     let p = k.back_project(u, v, z / 1000.0);
-                    xyz.push([p.x as f32, p.y as f32, p.z as f32]);
+                    xyz.push([
+                        p.x as f32 - origin[0],
+                        p.y as f32 - origin[1],
+                        p.z as f32 - origin[2],
+                    ]);
                 }
-                _ => xyz.push([0.0; 3]),
+                _ => xyz.push([-origin[0], -origin[1], -origin[2]]),
             }
         }
     }
@@ -252,7 +332,7 @@ pub fn choose_pixels(
 }
 
 /// Builds a sample of `view` on the given pixels. `labels` is the full-resolution class
-/// map (empty at inference: all background).
+/// map (empty at inference: all background); positions are taken relative to `origin`.
 pub fn build_sample(
     cfg: &PoseNetConfig,
     view: &View,
@@ -260,6 +340,7 @@ pub fn build_sample(
     pixels: &[usize],
     labels: &[u8],
     with_attention: bool,
+    origin: [f32; 3],
 ) -> Sample {
     let full = view.depth.size();
     let net = view.image.size();
@@ -278,7 +359,11 @@ pub fn build_sample(
         let pv = (v * net.height / full.height).min(net.height - 1);
         let c = view.image.pixel(pu, pv);
         let a = view.attention.as_ref().map_or(0.0, |m| m.get(pu, pv));
-        let q = [p.x as f32, p.y as f32, p.z as f32];
+        let q = [
+            p.x as f32 - origin[0],
+            p.y as f32 - origin[1],
+            p.z as f32 - origin[2],
+        ];
         feats.extend_from_slice(&q);
         feats.extend(c.iter().map(|&x| f32::from(x) / 255.0));
         feats.extend_from_slice(nrm);
@@ -292,7 +377,7 @@ pub fn build_sample(
     }
     let grids: Vec<PixelGrid> = [1, 2, 4, 8]
         .iter()
-        .map(|&s| pixel_grid(&view.depth, k, net, s))
+        .map(|&s| pixel_grid(&view.depth, k, net, s, origin))
         .collect();
     let g = |s: usize| &grids[s.trailing_zeros() as usize];
     let pyramid = Pyramid::build(
@@ -318,6 +403,7 @@ pub fn build_sample(
         choose,
         pyramid,
         labels: point_labels,
+        origin,
     }
 }
 
@@ -331,9 +417,10 @@ pub fn targets(sample: &Sample, frame: &Frame, objects: &ObjectSet) -> Targets {
         .poses
         .iter()
         .map(|(cls, pose)| {
+            let o = sample.origin.map(f64::from);
             let tr = |p: &[f64; 3]| {
                 let q = pose.r * nalgebra::Vector3::new(p[0], p[1], p[2]) + pose.t / 1000.0;
-                [q.x, q.y, q.z]
+                [q.x - o[0], q.y - o[1], q.z - o[2]]
             };
             (
                 *cls,

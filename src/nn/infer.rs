@@ -70,6 +70,9 @@ pub struct StageTimes {
     pub read: f64,
     /// Dehazing (restored RGB + attention).
     pub dehaze: f64,
+    /// The first stage (two-stage models): the localiser's point draw, network and
+    /// centre voting on the whole frame.
+    pub localise: f64,
     /// Point draw, normals, features and index pyramids.
     pub agp: f64,
     /// Network forward.
@@ -87,6 +90,7 @@ impl StageTimes {
     pub fn add(&mut self, o: &StageTimes) {
         self.read += o.read;
         self.dehaze += o.dehaze;
+        self.localise += o.localise;
         self.agp += o.agp;
         self.network += o.network;
         self.voting += o.voting;
@@ -99,6 +103,7 @@ impl StageTimes {
         StageTimes {
             read: self.read / n,
             dehaze: self.dehaze / n,
+            localise: self.localise / n,
             agp: self.agp / n,
             network: self.network / n,
             voting: self.voting / n,
@@ -117,6 +122,8 @@ pub struct Detection {
     pub pose: Pose,
     /// Score: the fraction of the cloud's points that voted for the centre.
     pub score: f64,
+    /// The voted 3-D centre (m, camera frame).
+    pub centre: [f64; 3],
 }
 
 /// A loaded model ready to predict.
@@ -133,6 +140,20 @@ pub struct Predictor {
     pub min_points: usize,
     /// Points drawn per frame (the model's N unless changed with [`Predictor::set_points`]).
     points: usize,
+    /// The first stage of a two-stage (crop) model: `MODEL_DIR/localiser/`.
+    pub localiser: Option<Box<Predictor>>,
+    /// Diagnostics: the second stage on the ground-truth centres instead of the
+    /// localiser's (the pose stage's own accuracy; not a method).
+    pub oracle_centres: bool,
+}
+
+/// The folder of a two-stage model's first stage.
+pub const LOCALISER_DIR: &str = "localiser";
+
+/// A frame's sensor data at full resolution: depth and RGB of the model's condition.
+struct RawFrame {
+    depth: crate::image::DepthMap,
+    rgb: RgbImage,
 }
 
 impl std::fmt::Debug for Predictor {
@@ -154,6 +175,27 @@ impl Predictor {
             Some(spec) if info.is_student() => Some(Dehaze::from_spec(spec, model_dir)?),
             _ => None,
         };
+        let localiser = if info.net.crop.is_some() {
+            let dir = model_dir.join(LOCALISER_DIR);
+            if !dir.join("config.json").exists() {
+                return Err(Error::invalid(
+                    model_dir.join("config.json"),
+                    "net.crop",
+                    format!("a two-stage model needs its localiser in {}", dir.display()),
+                ));
+            }
+            let l = Predictor::load(&dir, ds, device)?;
+            if l.info.net.crop.is_some() || l.info.is_student() != info.is_student() {
+                return Err(Error::invalid(
+                    dir.join("config.json"),
+                    "net",
+                    "the localiser must be a whole-frame model of the same condition",
+                ));
+            }
+            Some(Box::new(l))
+        } else {
+            None
+        };
         Ok(Predictor {
             info,
             net,
@@ -163,6 +205,8 @@ impl Predictor {
             mean_shift: MeanShiftConfig::default(),
             min_points: 10,
             points: 0,
+            localiser,
+            oracle_centres: false,
         })
         .map(|mut p| {
             p.points = p.info.net.points;
@@ -202,24 +246,42 @@ impl Predictor {
         }
     }
 
-    /// Predicts the poses of the model's objects in one frame.
-    pub fn predict(&self, f: &FrameRef, seed: u64) -> Result<(Vec<Detection>, StageTimes)> {
-        let t_all = Instant::now();
-        let mut t = StageTimes::default();
-        let k = f.camera.intrinsics().map_err(|m| {
-            Error::invalid(f.scene.camera_path(), format!("\"{}\".cam_K", f.im_id), m)
-        })?;
-        let scale = self.info.net.image_scale;
-        let t0 = Instant::now();
-        let view = if self.info.is_student() {
-            // read, then dehaze (timed apart)
-            let (_, aer) = super::train::load_views(f, scale, false, true)?;
-            let mut v = aer.expect("aerosol view");
-            t.read = t0.elapsed().as_secs_f64() * 1e3;
+    /// Reads the frame's depth and RGB of the model's condition at full resolution.
+    fn read(&self, f: &FrameRef) -> Result<RawFrame> {
+        use crate::dataset::Condition;
+        use crate::io::png;
+        let cond = if self.info.is_student() {
+            Condition::Aerosol
+        } else {
+            Condition::Clean
+        };
+        let dpath = f.scene.depth_path(cond, f.im_id);
+        let rpath = f.scene.rgb_path(cond, f.im_id);
+        if cond == Condition::Aerosol && (!dpath.exists() || !rpath.exists()) {
+            return Err(Error::invalid(
+                if dpath.exists() { &rpath } else { &dpath },
+                "aerosol frame",
+                "missing: this model takes aerosol frames (the scene has none)",
+            ));
+        }
+        Ok(RawFrame {
+            depth: png::read_depth(&dpath, f.camera.depth_scale)?,
+            rgb: png::read_rgb(&rpath)?,
+        })
+    }
+
+    /// The network view of a frame at this model's image scale (students: dehazed).
+    fn view(&self, raw: &RawFrame, t: &mut StageTimes) -> Result<data::View> {
+        let mut v = data::View {
+            depth: raw.depth.clone(),
+            image: data::network_image(&raw.rgb, self.info.net.image_scale),
+            attention: None,
+        };
+        if self.info.is_student() {
             if let Some(dh) = &self.dehaze {
                 let td = Instant::now();
                 let d = dh.run(&v.image);
-                t.dehaze = td.elapsed().as_secs_f64() * 1e3;
+                t.dehaze += td.elapsed().as_secs_f64() * 1e3;
                 if !self.info.train.variant.no_dehaze {
                     v.image = d.restored;
                 }
@@ -231,29 +293,101 @@ impl Predictor {
                     "this student model needs a dehazing method",
                 ));
             }
-            v
-        } else {
-            let (clean, _) = super::train::load_views(f, scale, true, false)?;
-            t.read = t0.elapsed().as_secs_f64() * 1e3;
-            clean.expect("clean view")
-        };
-        let ta = Instant::now();
+        }
+        Ok(v)
+    }
+
+    /// Predicts the poses of the model's objects in one frame.
+    pub fn predict(&self, f: &FrameRef, seed: u64) -> Result<(Vec<Detection>, StageTimes)> {
+        let t_all = Instant::now();
+        let mut t = StageTimes::default();
+        let k = f.camera.intrinsics().map_err(|m| {
+            Error::invalid(f.scene.camera_path(), format!("\"{}\".cam_K", f.im_id), m)
+        })?;
+        let t0 = Instant::now();
+        let raw = self.read(f)?;
+        t.read = t0.elapsed().as_secs_f64() * 1e3;
         let mut rng = data::rng_for(seed, u64::from(f.scene.id), u64::from(f.im_id));
+        let dets = match &self.localiser {
+            None => {
+                let view = self.view(&raw, &mut t)?;
+                self.predict_whole(&view, &k, &mut rng, &mut t)
+            }
+            Some(loc) => {
+                // first stage: the localiser on the whole frame
+                let tl = Instant::now();
+                let lview = loc.view(&raw, &mut t)?;
+                let td = t.dehaze;
+                let mut lt = StageTimes::default();
+                let found = if self.oracle_centres {
+                    self.gt_centres(f)?
+                } else {
+                    loc.predict_whole(&lview, &k, &mut rng, &mut lt)
+                };
+                t.localise = tl.elapsed().as_secs_f64() * 1e3 - td;
+                // second stage: a metric crop around each localised object
+                let view = self.view(&raw, &mut t)?;
+                self.predict_crops(&view, &k, &found, &mut rng, &mut t)
+            }
+        };
+        t.total = t_all.elapsed().as_secs_f64() * 1e3;
+        Ok((dets, t))
+    }
+
+    /// The GT centres of the frame's instances of the model's objects, as detections.
+    fn gt_centres(&self, f: &FrameRef) -> Result<Vec<Detection>> {
+        let gt = crate::dataset::bop::read_scene_gt(&f.scene.gt_path())?;
+        Ok(gt
+            .get(&f.im_id)
+            .map(|l| l.as_slice())
+            .unwrap_or_default()
+            .iter()
+            .filter_map(|e| {
+                let cls = self.objects.class_of(e.obj_id)?;
+                let p = e.pose();
+                let c = self.objects.centres[cls - 1];
+                let g = p.r * Vector3::new(c[0], c[1], c[2]) + p.t / 1000.0;
+                Some(Detection {
+                    obj_id: e.obj_id,
+                    pose: p,
+                    score: 1.0,
+                    centre: [g.x, g.y, g.z],
+                })
+            })
+            .collect())
+    }
+
+    /// The whole frame through the network, then voting and the fit for every object.
+    fn predict_whole(
+        &self,
+        view: &data::View,
+        k: &crate::camera::Intrinsics,
+        rng: &mut rand_chacha::ChaCha8Rng,
+        t: &mut StageTimes,
+    ) -> Vec<Detection> {
+        let ta = Instant::now();
         let mut cfg = self.info.net.clone();
         cfg.points = self.points;
-        let Some(pixels) = data::choose_pixels(&view.depth, None, cfg.points, &mut rng) else {
-            t.total = t_all.elapsed().as_secs_f64() * 1e3;
-            return Ok((Vec::new(), t));
+        let Some(pixels) = data::choose_pixels(&view.depth, None, cfg.points, rng) else {
+            return Vec::new();
         };
-        let sample = data::build_sample(&cfg, &view, &k, &pixels, &[], self.info.in_dim == 10);
-        t.agp = ta.elapsed().as_secs_f64() * 1e3;
+        let sample = data::build_sample(
+            &cfg,
+            view,
+            k,
+            &pixels,
+            &[],
+            self.info.in_dim == 10,
+            [0.0; 3],
+        );
+        t.agp += ta.elapsed().as_secs_f64() * 1e3;
         let tn = Instant::now();
         let input = data::batch(&[&sample], &self.dev);
         let out = self.net.forward(&input);
         let seg = to_vec(out.seg);
         let kp = to_vec(out.kp);
         let ctr = to_vec(out.ctr);
-        t.network = tn.elapsed().as_secs_f64() * 1e3;
+        t.network += tn.elapsed().as_secs_f64() * 1e3;
         let classes = self.objects.ids.len() + 1;
         let label = argmax_rows(&seg, classes);
         let (dets, voting, fit) = vote(
@@ -264,11 +398,210 @@ impl Predictor {
             &self.objects,
             &self.mean_shift,
             self.min_points,
+            None,
+            [0.0; 3],
         );
-        t.voting = voting;
-        t.fit = fit;
-        t.total = t_all.elapsed().as_secs_f64() * 1e3;
-        Ok((dets, t))
+        t.voting += voting;
+        t.fit += fit;
+        dets
+    }
+
+    /// The second stage: for each localised object a metric crop around its centre, all
+    /// crops of the frame through the network as one batch, then voting and the fit of
+    /// the crop's object. An object the localiser missed gets no estimate.
+    fn predict_crops(
+        &self,
+        view: &data::View,
+        k: &crate::camera::Intrinsics,
+        found: &[Detection],
+        rng: &mut rand_chacha::ChaCha8Rng,
+        t: &mut StageTimes,
+    ) -> Vec<Detection> {
+        let Some(cc) = &self.info.net.crop else {
+            return Vec::new();
+        };
+        let ta = Instant::now();
+        let mut cfg = self.info.net.clone();
+        cfg.points = self.points;
+        let mut samples = Vec::new();
+        for d in found {
+            let Some(cls) = self.objects.class_of(d.obj_id) else {
+                continue;
+            };
+            let diam = self.objects.diameters[cls - 1];
+            let Some(w) = super::crop::Window::around(k, d.centre, diam, cc.scale) else {
+                continue;
+            };
+            let c = super::crop::crop(view, k, &[], &w, cc.size);
+            let Some(pixels) = data::choose_pixels(&c.view.depth, None, cfg.points, rng) else {
+                continue;
+            };
+            let origin = d.centre.map(|x| x as f32);
+            let s = data::build_sample(
+                &cfg,
+                &c.view,
+                &c.k,
+                &pixels,
+                &[],
+                self.info.in_dim == 10,
+                origin,
+            );
+            samples.push((cls, d.score, s));
+        }
+        t.agp += ta.elapsed().as_secs_f64() * 1e3;
+        if samples.is_empty() {
+            return Vec::new();
+        }
+        let tn = Instant::now();
+        let refs: Vec<&data::Sample> = samples.iter().map(|(_, _, s)| s).collect();
+        let out = self.net.forward(&data::batch(&refs, &self.dev));
+        let seg = to_vec(out.seg);
+        let kp = to_vec(out.kp);
+        let ctr = to_vec(out.ctr);
+        t.network += tn.elapsed().as_secs_f64() * 1e3;
+        let classes = self.objects.ids.len() + 1;
+        let n = cfg.points;
+        let n_kp = self.objects.keypoints.first().map_or(0, Vec::len);
+        let mut dets = Vec::new();
+        for (b, (cls, loc_score, s)) in samples.iter().enumerate() {
+            let label = argmax_rows(&seg[b * n * classes..(b + 1) * n * classes], classes);
+            let (found, voting, fit) = vote(
+                &s.xyz,
+                &label,
+                &kp[b * n * 3 * n_kp..(b + 1) * n * 3 * n_kp],
+                &ctr[b * n * 3..(b + 1) * n * 3],
+                &self.objects,
+                &self.mean_shift,
+                self.min_points,
+                Some(*cls),
+                s.origin,
+            );
+            t.voting += voting;
+            t.fit += fit;
+            dets.extend(found.into_iter().map(|mut d| {
+                // the crop's inlier share, times the localiser's
+                d.score *= loc_score.max(1e-6).sqrt();
+                d
+            }));
+        }
+        dets
+    }
+}
+
+/// What the two stages did on the instances of some frames, against the ground truth
+/// (`ra6d infer --stage-report`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct StageCheck {
+    /// GT instances of the model's objects with `visib_fract` ≥ `min_visib`.
+    pub instances: usize,
+    /// Of those, localised with the centre within 0.25 × diameter of the GT centre.
+    pub localised: usize,
+    /// Crops made (one per localised object that matched a GT instance of its id).
+    pub crops: usize,
+    /// Sum over the crops of the share of the crop's points on the crop's object.
+    pub share_sum: f64,
+    /// Sum over matched instances of the centre error / diameter.
+    pub centre_err_sum: f64,
+    /// Instances for which the localiser gave an estimate of the object at all.
+    pub matched: usize,
+}
+
+impl StageCheck {
+    /// Adds another frame's counts.
+    pub fn add(&mut self, o: &StageCheck) {
+        self.instances += o.instances;
+        self.localised += o.localised;
+        self.crops += o.crops;
+        self.share_sum += o.share_sum;
+        self.centre_err_sum += o.centre_err_sum;
+        self.matched += o.matched;
+    }
+
+    /// Localiser recall (centre within 0.25 d).
+    pub fn recall(&self) -> f64 {
+        self.localised as f64 / self.instances.max(1) as f64
+    }
+
+    /// Mean share of crop points on the object.
+    pub fn share(&self) -> f64 {
+        self.share_sum / self.crops.max(1) as f64
+    }
+}
+
+impl Predictor {
+    /// Runs the first stage on a frame and checks it against the frame's ground truth:
+    /// localiser recall (centre within 0.25 × diameter) and, for each crop the second
+    /// stage would cut, the share of its points on the object (from `mask_visib`).
+    pub fn check_stages(
+        &self,
+        f: &FrameRef,
+        seed: u64,
+        min_visib: f64,
+    ) -> Result<std::collections::BTreeMap<u32, StageCheck>> {
+        let (Some(loc), Some(cc)) = (&self.localiser, &self.info.net.crop) else {
+            return Err(Error::Usage(
+                "--stage-report needs a two-stage model (with a localiser)".into(),
+            ));
+        };
+        let k = f.camera.intrinsics().map_err(|m| {
+            Error::invalid(f.scene.camera_path(), format!("\"{}\".cam_K", f.im_id), m)
+        })?;
+        let raw = self.read(f)?;
+        let gt_all = crate::dataset::bop::read_scene_gt(&f.scene.gt_path())?;
+        let gt = gt_all.get(&f.im_id).cloned().unwrap_or_default();
+        let info = if f.scene.gt_info_path().exists() {
+            crate::dataset::bop::read_scene_gt_info(&f.scene.gt_info_path())?
+                .get(&f.im_id)
+                .cloned()
+                .unwrap_or_default()
+        } else {
+            Vec::new()
+        };
+        let (labels, _) = data::read_labels(f, &gt, &self.objects, raw.depth.size())?;
+        let mut t = StageTimes::default();
+        let mut rng = data::rng_for(seed, u64::from(f.scene.id), u64::from(f.im_id));
+        let lview = loc.view(&raw, &mut t)?;
+        let found = loc.predict_whole(&lview, &k, &mut rng, &mut t);
+        let view = self.view(&raw, &mut t)?;
+        let mut all = std::collections::BTreeMap::new();
+        for (j, e) in gt.iter().enumerate() {
+            let Some(cls) = self.objects.class_of(e.obj_id) else {
+                continue;
+            };
+            let out: &mut StageCheck = all.entry(e.obj_id).or_default();
+            if info
+                .get(j)
+                .and_then(|i| i.visib_fract)
+                .is_some_and(|v| v < min_visib)
+            {
+                continue;
+            }
+            out.instances += 1;
+            let pose = e.pose();
+            let c = self.objects.centres[cls - 1];
+            let g = pose.r * Vector3::new(c[0], c[1], c[2]) + pose.t / 1000.0;
+            let diam = self.objects.diameters[cls - 1];
+            let Some(d) = found.iter().find(|d| d.obj_id == e.obj_id) else {
+                continue;
+            };
+            out.matched += 1;
+            let err = (Vector3::from(d.centre) - g).norm() / diam;
+            out.centre_err_sum += err;
+            if err <= 0.25 {
+                out.localised += 1;
+            }
+            let Some(w) = super::crop::Window::around(&k, d.centre, diam, cc.scale) else {
+                continue;
+            };
+            let cr = super::crop::crop(&view, &k, &labels, &w, cc.size);
+            let Some(px) = data::choose_pixels(&cr.view.depth, None, self.points, &mut rng) else {
+                continue;
+            };
+            let on = px.iter().filter(|&&i| cr.labels[i] as usize == cls).count();
+            out.crops += 1;
+            out.share_sum += on as f64 / px.len() as f64;
+        }
+        Ok(all)
     }
 }
 
@@ -287,8 +620,10 @@ pub fn argmax_rows(logits: &[f32], classes: usize) -> Vec<usize> {
 /// Poses from per-point outputs: for each object, the points labelled as it vote for the
 /// centre (point + centre offset, MeanShift); the centre cluster's inliers vote for each
 /// keypoint (point + keypoint offset, MeanShift); Kabsch fits the model's centre and
-/// keypoints to the voted ones. Returns the detections and the milliseconds spent
-/// voting and fitting.
+/// keypoints to the voted ones. `only`: vote for this class alone (a crop's object);
+/// `origin` is added back to positions taken relative to it. Returns the detections and
+/// the milliseconds spent voting and fitting.
+#[allow(clippy::too_many_arguments)]
 pub fn vote(
     xyz: &[[f32; 3]],
     label: &[usize],
@@ -297,20 +632,30 @@ pub fn vote(
     objects: &ObjectSet,
     ms: &MeanShiftConfig,
     min_points: usize,
+    only: Option<usize>,
+    origin: [f32; 3],
 ) -> (Vec<Detection>, f64, f64) {
     let n = xyz.len();
     let n_kp = objects.keypoints.first().map_or(0, Vec::len);
     let (mut t_vote, mut t_fit) = (0.0, 0.0);
     let mut dets = Vec::new();
+    let o = Vector3::new(
+        f64::from(origin[0]),
+        f64::from(origin[1]),
+        f64::from(origin[2]),
+    );
     let p = |i: usize| {
         let q = xyz[i];
-        Vector3::new(f64::from(q[0]), f64::from(q[1]), f64::from(q[2]))
+        Vector3::new(f64::from(q[0]), f64::from(q[1]), f64::from(q[2])) + o
     };
     let off = |v: &[f32], o: usize| {
         Vector3::new(f64::from(v[o]), f64::from(v[o + 1]), f64::from(v[o + 2]))
     };
     for (ci, &obj_id) in objects.ids.iter().enumerate() {
         let cls = ci + 1;
+        if only.is_some_and(|c| c != cls) {
+            continue;
+        }
         let pts: Vec<usize> = (0..n).filter(|&i| label[i] == cls).collect();
         if pts.len() < min_points.max(1) {
             continue;
@@ -345,6 +690,7 @@ pub fn vote(
                 obj_id,
                 pose: Pose::new(r, tr * 1000.0),
                 score: cm.inliers.len() as f64 / n as f64,
+                centre: [cm.centre.x, cm.centre.y, cm.centre.z],
             });
         }
         t_fit += tf.elapsed().as_secs_f64() * 1e3;

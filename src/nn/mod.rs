@@ -3,6 +3,7 @@
 //! and the least-squares pose fit).
 
 pub mod config;
+pub mod crop;
 pub mod data;
 pub mod infer;
 pub mod model;

@@ -373,6 +373,7 @@ pub struct PoseNet {
     kp: Head,
     ctr: Head,
     knn: usize,
+    offset_skip: bool,
 }
 
 impl PoseNet {
@@ -436,6 +437,7 @@ impl PoseNet {
             kp: Head::new(head_in, cfg.head_width, 3 * cfg.keypoints, dev),
             ctr: Head::new(head_in, cfg.head_width, 3, dev),
             knn: cfg.knn,
+            offset_skip: cfg.offset_skip,
         }
     }
 
@@ -503,10 +505,18 @@ impl PoseNet {
             .reshape([b * h * w, c])
             .select(0, x.choose.clone());
         let emb = Tensor::cat(vec![rgb_pts, p], 1);
+        let mut kp = self.kp.forward(emb.clone());
+        let mut ctr = self.ctr.forward(emb.clone());
+        if self.offset_skip {
+            let xyz = x.feats.clone().narrow(1, 0, 3);
+            let n_kp = kp.dims()[1] / 3;
+            kp = kp - xyz.clone().repeat_dim(1, n_kp);
+            ctr = ctr - xyz;
+        }
         NetOutput {
-            seg: self.seg.forward(emb.clone()),
-            kp: self.kp.forward(emb.clone()),
-            ctr: self.ctr.forward(emb),
+            seg: self.seg.forward(emb),
+            kp,
+            ctr,
             features,
         }
     }

@@ -64,6 +64,7 @@ fn objects() -> ObjectSet {
             .map(|i| [0.01 * i as f64, -0.02, 0.03 - 0.005 * i as f64])
             .collect()],
         centres: vec![[0.0, 0.0, 0.0]],
+        diameters: vec![0.1],
     }
 }
 
@@ -72,7 +73,7 @@ fn sample(seed: u64, attention: bool) -> (data::Sample, data::Targets) {
     let (view, fr, k) = frame();
     let mut rng = data::rng_for(seed, 0, 0);
     let px = data::choose_pixels(&view.depth, None, cfg.points, &mut rng).unwrap();
-    let s = data::build_sample(&cfg, &view, &k, &px, &fr.labels, attention);
+    let s = data::build_sample(&cfg, &view, &k, &px, &fr.labels, attention, [0.0; 3]);
     let t = data::targets(&s, &fr, &objects());
     (s, t)
 }
@@ -351,7 +352,7 @@ fn voting_on_exact_offsets_recovers_the_pose() {
     fr.poses = vec![(1, Pose::new(r, t))];
     let mut rng = data::rng_for(2, 0, 0);
     let px = data::choose_pixels(&view.depth, None, cfg.points, &mut rng).unwrap();
-    let s = data::build_sample(&cfg, &view, &k, &px, &fr.labels, false);
+    let s = data::build_sample(&cfg, &view, &k, &px, &fr.labels, false, [0.0; 3]);
     let tg = data::targets(&s, &fr, &objects());
     let label: Vec<usize> = s.labels.iter().map(|&l| usize::from(l)).collect();
     let (dets, _, _) = vote(
@@ -362,6 +363,8 @@ fn voting_on_exact_offsets_recovers_the_pose() {
         &objects(),
         &MeanShiftConfig::default(),
         10,
+        None,
+        [0.0; 3],
     );
     assert_eq!(dets.len(), 1);
     let d = &dets[0];
@@ -379,8 +382,33 @@ fn voting_on_exact_offsets_recovers_the_pose() {
         &objects(),
         &MeanShiftConfig::default(),
         10,
+        None,
+        [0.0; 3],
     );
     assert!(d0.is_empty());
+    // positions relative to an origin (a crop's centre): the same pose comes back
+    let o = [0.05f32, -0.03, 0.6];
+    let so = data::build_sample(&cfg, &view, &k, &px, &fr.labels, false, o);
+    assert!((so.xyz[0][2] - (s.xyz[0][2] - 0.6)).abs() < 1e-6);
+    let tgo = data::targets(&so, &fr, &objects());
+    let (dets, _, _) = vote(
+        &so.xyz,
+        &label,
+        &tgo.kp,
+        &tgo.ctr,
+        &objects(),
+        &MeanShiftConfig::default(),
+        10,
+        Some(1),
+        o,
+    );
+    assert_eq!(dets.len(), 1);
+    assert!(
+        (dets[0].pose.t - t).abs().max() < 1e-2,
+        "t {}",
+        dets[0].pose.t
+    );
+    assert!((dets[0].centre[2] * 1000.0 - t.z).abs() < 30.0);
 }
 
 #[test]
@@ -447,6 +475,7 @@ fn ground_truth_labels_and_noisy_offsets_vote_to_99_percent() {
             ids: vec![a.obj_id],
             keypoints: vec![kps.iter().map(m).collect()],
             centres: vec![m(&c)],
+            diameters: vec![a.mesh.diameter() / 1000.0],
         };
         let points = crate::metrics::ModelPoints::new(a.mesh.vertices.clone());
         let metric = if a.symmetric {
@@ -499,6 +528,8 @@ fn ground_truth_labels_and_noisy_offsets_vote_to_99_percent() {
                 &objs,
                 &MeanShiftConfig::default(),
                 10,
+                None,
+                [0.0; 3],
             );
             total += 1;
             if let Some(d) = dets.first() {

@@ -17,7 +17,6 @@ use super::model::{self, DehazeSpec, EpochLog, ModelInfo};
 use super::net::{NetOutput, PoseNet};
 use crate::dataset::{Condition, Dataset, FrameRef};
 use crate::error::{Error, Result};
-use crate::geometry::Pose;
 use burn::module::Module;
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Int, Tensor, TensorData};
@@ -55,40 +54,6 @@ struct TrainFrame {
     frame: Frame,
     clean: Option<View>,
     aerosol: Option<View>,
-}
-
-/// Class map and GT poses by class of a frame.
-type Labels = (Vec<u8>, Vec<(usize, Pose)>);
-
-fn read_labels(
-    f: &FrameRef,
-    gt: &[crate::dataset::bop::GtEntry],
-    objects: &ObjectSet,
-    size: crate::image::ImageSize,
-) -> Result<Labels> {
-    let mut labels = vec![0u8; size.area()];
-    let mut poses = Vec::new();
-    for (k, e) in gt.iter().enumerate() {
-        let Some(cls) = objects.class_of(e.obj_id) else {
-            continue;
-        };
-        let path = f.scene.mask_visib_path(f.im_id, k);
-        let mask = crate::io::png::read_mask(&path)?;
-        if mask.size() != size {
-            return Err(Error::invalid(
-                &path,
-                "size",
-                format!("{} differs from the depth ({size})", mask.size()),
-            ));
-        }
-        for (l, &m) in labels.iter_mut().zip(mask.data()) {
-            if m > 0 {
-                *l = cls as u8;
-            }
-        }
-        poses.push((cls, e.pose()));
-    }
-    Ok((labels, poses))
 }
 
 /// Reads a frame's views at the network scale: clean (teachers, and students that
@@ -177,7 +142,7 @@ fn load_frames(
                 .get(&f.scene.id)
                 .and_then(|g| g.get(&f.im_id))
                 .unwrap_or(&empty);
-            let (labels, poses) = read_labels(f, gt, objects, size)?;
+            let (labels, poses) = data::read_labels(f, gt, objects, size)?;
             Ok(TrainFrame {
                 frame: Frame {
                     scene_id: f.scene.id,
@@ -201,8 +166,60 @@ struct Item {
     teacher: Option<Sample>,
 }
 
+/// What one training item is cut from: a frame, and for a crop model the instance (an
+/// index into the frame's GT poses) the crop is centred on.
+#[derive(Debug, Clone, Copy)]
+struct ItemRef {
+    frame: usize,
+    instance: Option<usize>,
+}
+
+/// Fewest pixels of an instance's visible mask for a crop around it to be a training
+/// item (a crop of an object hidden but for a sliver teaches nothing).
+const MIN_CROP_INSTANCE_PIXELS: usize = 200;
+
+/// The items of an epoch: every frame (whole-frame models), or every target instance
+/// with at least [`MIN_CROP_INSTANCE_PIXELS`] visible pixels (crop models).
+fn item_refs(set: &[TrainFrame], crop: bool) -> Vec<ItemRef> {
+    let mut out = Vec::new();
+    for (i, tf) in set.iter().enumerate() {
+        if !crop {
+            out.push(ItemRef {
+                frame: i,
+                instance: None,
+            });
+            continue;
+        }
+        for (j, (cls, _)) in tf.frame.poses.iter().enumerate() {
+            let n = tf
+                .frame
+                .labels
+                .iter()
+                .filter(|&&l| l as usize == *cls)
+                .count();
+            if n >= MIN_CROP_INSTANCE_PIXELS {
+                out.push(ItemRef {
+                    frame: i,
+                    instance: Some(j),
+                });
+            }
+        }
+    }
+    out
+}
+
+/// The 3-D centre (m) of instance `j` of a frame.
+fn instance_centre(frame: &Frame, objects: &ObjectSet, j: usize) -> (usize, [f64; 3]) {
+    let (cls, pose) = &frame.poses[j];
+    let c = objects.centres[cls - 1];
+    let q = pose.r * nalgebra::Vector3::new(c[0], c[1], c[2]) + pose.t / 1000.0;
+    (*cls, [q.x, q.y, q.z])
+}
+
+#[allow(clippy::too_many_arguments)]
 fn make_item(
     tf: &TrainFrame,
+    at: ItemRef,
     cfg: &PoseNetConfig,
     tc: &TrainConfig,
     objects: &ObjectSet,
@@ -219,22 +236,49 @@ fn make_item(
             if distil { tf.clean.as_ref() } else { None },
         ),
     };
-    let pixels = data::choose_pixels(&view.depth, other.map(|o| &o.depth), cfg.points, &mut rng)?;
-    let mut v = view.clone();
+    // the crop (dynamic zoom-in around the GT centre) or the whole frame
+    let (view, other, k, labels, origin) = match (&cfg.crop, at.instance) {
+        (Some(cc), Some(j)) => {
+            let (cls, centre) = instance_centre(&tf.frame, objects, j);
+            let d = objects.diameters[cls - 1];
+            let w = super::crop::Window::jittered(&tf.frame.k, centre, d, cc, &mut rng)?;
+            let c = super::crop::crop(view, &tf.frame.k, &tf.frame.labels, &w, cc.size);
+            let o = other.map(|o| super::crop::crop(o, &tf.frame.k, &[], &w, cc.size).view);
+            // the localiser's centre error, as the window's shift: the window centre
+            // at the object's depth, the depth itself off by up to ± shift · d
+            let z = centre[2] + rand::Rng::random_range(&mut rng, -1.0..1.0) * cc.jitter_shift * d;
+            let half = w.side as f64 / 2.0;
+            let p = c.k.back_project(half - 0.5, half - 0.5, z);
+            let origin = [p.x as f32, p.y as f32, p.z as f32];
+            (
+                std::borrow::Cow::Owned(c.view),
+                o.map(std::borrow::Cow::Owned),
+                c.k,
+                std::borrow::Cow::Owned(c.labels),
+                origin,
+            )
+        }
+        _ => (
+            std::borrow::Cow::Borrowed(view),
+            other.map(std::borrow::Cow::Borrowed),
+            tf.frame.k,
+            std::borrow::Cow::Borrowed(tf.frame.labels.as_slice()),
+            [0.0f32; 3],
+        ),
+    };
+    let pixels = data::choose_pixels(
+        &view.depth,
+        other.as_ref().map(|o| &o.depth),
+        cfg.points,
+        &mut rng,
+    )?;
+    let mut v = view.into_owned();
     if tc.augment {
         v.image = data::augment(&v.image, &mut rng);
     }
-    let sample = data::build_sample(
-        cfg,
-        &v,
-        &tf.frame.k,
-        &pixels,
-        &tf.frame.labels,
-        with_attention,
-    );
+    let sample = data::build_sample(cfg, &v, &k, &pixels, &labels, with_attention, origin);
     let targets = data::targets(&sample, &tf.frame, objects);
-    let teacher =
-        other.map(|o| data::build_sample(cfg, o, &tf.frame.k, &pixels, &tf.frame.labels, false));
+    let teacher = other.map(|o| data::build_sample(cfg, &o, &k, &pixels, &labels, false, origin));
     Some(Item {
         sample,
         targets,
@@ -513,14 +557,24 @@ pub fn train(
         cfg.preset, info.parameters, in_dim, objects_ids
     ));
     let mut optim = resumed_optim.unwrap_or_else(|| AdamConfig::new().init());
-    let per_epoch = set.len().div_ceil(tc.batch);
+    let refs = Arc::new(item_refs(&set, cfg.crop.is_some()));
+    if refs.is_empty() {
+        return Err(Error::Usage(format!(
+            "split {}: no instance of objects {objects_ids:?} with {MIN_CROP_INSTANCE_PIXELS} visible pixels",
+            opts.split
+        )));
+    }
+    if cfg.crop.is_some() {
+        log(&format!("{} object crops per epoch", refs.len()));
+    }
+    let per_epoch = refs.len().div_ceil(tc.batch);
     let total = per_epoch * tc.epochs;
     let n = cfg.points;
     let sizes = cfg.level_sizes();
     for epoch in info.epochs_done..tc.epochs {
         let te = std::time::Instant::now();
         // the epoch's order, then a producer thread drawing batches
-        let mut order: Vec<usize> = (0..set.len()).collect();
+        let mut order: Vec<usize> = (0..refs.len()).collect();
         {
             let mut rng = data::rng_for(tc.seed, epoch as u64, u64::MAX);
             rand::seq::SliceRandom::shuffle(order.as_mut_slice(), &mut rng);
@@ -528,6 +582,7 @@ pub fn train(
         let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<Item>>(2);
         let prod = {
             let set = Arc::clone(&set);
+            let refs = Arc::clone(&refs);
             let cfg = cfg.clone();
             let tc = tc.clone();
             let objects = objects.clone();
@@ -536,7 +591,17 @@ pub fn train(
                     let items: Vec<Item> = chunk
                         .iter()
                         .filter_map(|&i| {
-                            make_item(&set[i], &cfg, &tc, &objects, epoch, i, with_attention)
+                            let at = refs[i];
+                            make_item(
+                                &set[at.frame],
+                                at,
+                                &cfg,
+                                &tc,
+                                &objects,
+                                epoch,
+                                i,
+                                with_attention,
+                            )
                         })
                         .collect();
                     if tx.send(items).is_err() {
@@ -548,10 +613,16 @@ pub fn train(
         let mut sums = [0f64; 5];
         let mut steps = 0usize;
         progress.start(per_epoch as u64, &format!("epoch {}", epoch + 1));
+        // where the epoch's time goes: waiting for the loader, forward, backward + step
+        let mut prof = [0f64; 3];
+        let mut tw = std::time::Instant::now();
         for items in rx {
+            prof[0] += tw.elapsed().as_secs_f64();
             if items.is_empty() {
+                tw = std::time::Instant::now();
                 continue;
             }
+            let tf = std::time::Instant::now();
             let b = items.len();
             let samples: Vec<&Sample> = items.iter().map(|i| &i.sample).collect();
             let input = data::batch(&samples, &ad);
@@ -619,13 +690,24 @@ pub fn train(
             for (s, v) in sums.iter_mut().zip(vals) {
                 *s += v;
             }
+            let tb = std::time::Instant::now();
+            prof[1] += (tb - tf).as_secs_f64();
             let grads = GradientsParams::from_grads(loss.backward(), &net);
             let lr = lr_at(&tc, epoch * per_epoch + steps, total);
             net = optim.step(lr, net, grads);
+            prof[2] += tb.elapsed().as_secs_f64();
             steps += 1;
             progress.inc(1);
+            tw = std::time::Instant::now();
         }
         progress.finish();
+        log(&format!(
+            "epoch {}: per step {:.0} ms waiting for data, {:.0} ms forward + losses, {:.0} ms backward + Adam",
+            epoch + 1,
+            1e3 * prof[0] / steps.max(1) as f64,
+            1e3 * prof[1] / steps.max(1) as f64,
+            1e3 * prof[2] / steps.max(1) as f64
+        ));
         let _ = prod.join();
         let m = |i: usize| sums[i] / steps.max(1) as f64;
         let entry = EpochLog {
@@ -748,8 +830,9 @@ fn precise_bn(
 ) -> PoseNet {
     let t = std::time::Instant::now();
     let momentum = net_momentum();
-    // frames in a shuffled order, so that every object is in the average
-    let mut order: Vec<usize> = (0..set.len()).collect();
+    // items in a shuffled order, so that every object is in the average
+    let refs = item_refs(set, cfg.crop.is_some());
+    let mut order: Vec<usize> = (0..refs.len()).collect();
     {
         let mut rng = data::rng_for(tc.seed, u64::MAX - 1, u64::MAX);
         rand::seq::SliceRandom::shuffle(order.as_mut_slice(), &mut rng);
@@ -760,7 +843,17 @@ fn precise_bn(
         let items: Vec<Item> = (0..tc.batch)
             .filter_map(|j| {
                 let f = order[(i + j) % order.len()];
-                make_item(&set[f], cfg, tc, objects, usize::MAX - 1, f, with_attention)
+                let at = refs[f];
+                make_item(
+                    &set[at.frame],
+                    at,
+                    cfg,
+                    tc,
+                    objects,
+                    usize::MAX - 1,
+                    f,
+                    with_attention,
+                )
             })
             .collect();
         i += tc.batch;

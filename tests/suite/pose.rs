@@ -332,3 +332,159 @@ fn demo_runs_the_pipeline_without_writing_into_the_sample_data() {
         .collect();
     assert!(before == after, "ra6d demo changed sample_data/");
 }
+
+#[test]
+fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
+    let d = data_copy();
+    let m = d.path().join("m/two");
+    train_tiny(
+        d.path(),
+        &m.join("localiser"),
+        &["--role", "teacher", "--epochs", "1"],
+    )
+    .expect_code(0);
+    // the second stage: crops around the GT centres, jittered
+    let mut a = vec![
+        "train",
+        "--dataset",
+        s(d.path()),
+        "--preset",
+        "tiny-crop",
+        "--batch",
+        "2",
+        "--epochs",
+        "1",
+        "--role",
+        "teacher",
+        "--out",
+        s(&m),
+    ];
+    let o = ra6d(&a);
+    o.expect_code(0);
+    assert!(o.stderr.contains("object crops per epoch"), "{}", o.stderr);
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(m.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["net"]["crop"]["size"], 32);
+    assert_eq!(cfg["net"]["offset_skip"], true);
+    let out = d.path().join("p/two.csv");
+    let report = d.path().join("p/stages.json");
+    let o = ra6d(&[
+        "infer",
+        "--dataset",
+        s(d.path()),
+        "--model",
+        s(&m),
+        "--out",
+        s(&out),
+        "--stage-report",
+        s(&report),
+        "--jobs",
+        "1",
+    ]);
+    o.expect_code(0);
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&out))).unwrap())
+            .unwrap();
+    assert!(side["timing_ms"]["localise"].as_f64().unwrap() > 0.0);
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(r["schema_version"], 1);
+    let inst = r["overall"]["instances"].as_u64().unwrap();
+    assert!(inst >= 4, "{r}");
+    let rec = r["overall"]["recall"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&rec));
+    // on the GT centres every instance gets a crop, so every object of a frame an estimate
+    let o = ra6d(&[
+        "infer",
+        "--dataset",
+        s(d.path()),
+        "--model",
+        s(&m),
+        "--out",
+        s(&out),
+        "--oracle-centres",
+        "--jobs",
+        "1",
+    ]);
+    o.expect_code(0);
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&out))).unwrap())
+            .unwrap();
+    assert!(
+        side["method"].as_str().unwrap().contains("GT centres"),
+        "{side}"
+    );
+    ra6d(&["eval", "--dataset", s(d.path()), "--predictions", s(&out)]).expect_code(0);
+    // without its localiser a two-stage model is refused, naming the folder
+    std::fs::remove_dir_all(m.join("localiser")).unwrap();
+    a.clear();
+    let o = ra6d(&["infer", "--dataset", s(d.path()), "--model", s(&m)]);
+    o.expect_code(2);
+    assert!(o.stderr.contains("localiser"), "{}", o.stderr);
+}
+
+#[test]
+fn composites_keep_the_pose_and_annotate_every_target() {
+    let d = data_copy();
+    let out = d.path().join("comp");
+    // train objects pasted onto the (cluttered) test frames
+    let o = ra6d(&[
+        "composite",
+        "--dataset",
+        s(d.path()),
+        "--split",
+        "train",
+        "--bg-split",
+        "test",
+        "--min-visib",
+        "0.05",
+        "--out",
+        s(&out),
+    ]);
+    o.expect_code(0);
+    let rep: serde_json::Value = serde_json::from_str(o.stdout.trim()).unwrap();
+    let written = rep["written"].as_u64().unwrap();
+    assert!(written >= 1, "{rep}");
+    ra6d(&["validate", s(&out)]).expect_code(0);
+    // the pasted instance comes first with the training frame's pose; the background's
+    // targets follow, and no target twice
+    let mut seen = 0;
+    for scene in ["000006", "000011", "000016", "000017"] {
+        let p = out.join("train").join(scene).join("scene_gt.json");
+        if !p.exists() {
+            continue;
+        }
+        let src: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(d.path().join("train").join(scene).join("scene_gt.json"))
+                .unwrap(),
+        )
+        .unwrap();
+        let gt: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+        let (_, first) = gt.as_object().unwrap().iter().next().unwrap();
+        assert_eq!(first[0], src["0"][0]);
+        let mut ids: Vec<u64> = first
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["obj_id"].as_u64().unwrap())
+            .collect();
+        let n = ids.len();
+        ids.sort();
+        ids.dedup();
+        assert_eq!(ids.len(), n, "{ids:?}");
+        seen += 1;
+    }
+    assert_eq!(seen as u64, written);
+    // a second run into the same split is refused
+    ra6d(&[
+        "composite",
+        "--dataset",
+        s(d.path()),
+        "--bg-split",
+        "test",
+        "--out",
+        s(&out),
+    ])
+    .expect_code(2);
+}
