@@ -46,6 +46,11 @@ pub struct PoseNetConfig {
     /// keypoint loss stayed above that of a per-frame constant offset).
     #[serde(default)]
     pub offset_skip: bool,
+    /// Dense heads on the last RGB decoder map (the localiser): per-pixel segmentation and
+    /// centre offsets, so that an object covering a hundred pixels of the network image
+    /// gets a hundred centre votes instead of the dozen of its points.
+    #[serde(default)]
+    pub pixel_heads: bool,
 }
 
 /// The second stage's crop: side = `scale` × the object's projected diameter around its
@@ -100,6 +105,7 @@ impl PoseNetConfig {
             keypoints: 8,
             crop: None,
             offset_skip: false,
+            pixel_heads: false,
         }
     }
 
@@ -123,6 +129,7 @@ impl PoseNetConfig {
             keypoints: 8,
             crop: Some(CropConfig::default()),
             offset_skip: true,
+            pixel_heads: false,
         }
     }
 
@@ -146,6 +153,7 @@ impl PoseNetConfig {
             keypoints: 8,
             crop: None,
             offset_skip: false,
+            pixel_heads: true,
         }
     }
 
@@ -167,6 +175,7 @@ impl PoseNetConfig {
             keypoints: 8,
             crop: None,
             offset_skip: false,
+            pixel_heads: false,
         }
     }
 
@@ -191,6 +200,7 @@ impl PoseNetConfig {
                 ..CropConfig::default()
             }),
             offset_skip: true,
+            pixel_heads: false,
         }
     }
 

@@ -191,6 +191,13 @@ pub struct Sample {
     /// What was subtracted from every position (m, camera frame): the crop's 3-D centre
     /// for a crop model, 0 for the whole frame.
     pub origin: [f32; 3],
+    /// Dense heads (`pixel_heads`): every network pixel's position (relative to
+    /// `origin`), whether it has depth, and its class (empty otherwise).
+    pub pix_xyz: Vec<[f32; 3]>,
+    /// See `pix_xyz`.
+    pub pix_valid: Vec<bool>,
+    /// See `pix_xyz`.
+    pub pix_labels: Vec<u8>,
 }
 
 /// Targets of one sample.
@@ -200,6 +207,8 @@ pub struct Targets {
     pub kp: Vec<f32>,
     /// Offsets point → centre `[N, 3]`.
     pub ctr: Vec<f32>,
+    /// Dense heads: offsets pixel → centre `[H·W, 3]` (0 off objects and without depth).
+    pub pix_ctr: Vec<f32>,
 }
 
 /// Box-downscales by `1 / scale` (an integer factor).
@@ -255,6 +264,30 @@ pub fn augment(img: &RgbImage, rng: &mut impl Rng) -> RgbImage {
 
 /// Positions of the pixels of a stride-`stride` feature map over a `net`-sized image:
 /// each pixel takes the depth at the centre of its footprint in the full frame.
+/// The full-resolution pixel (row-major index) at the centre of the footprint of each
+/// pixel of a stride-`stride` feature map over a `net`-sized image of a `full` frame.
+pub fn grid_pixels(full: ImageSize, net: ImageSize, stride: usize) -> Vec<usize> {
+    let (gw, gh) = (
+        stride_size(net.width, stride),
+        stride_size(net.height, stride),
+    );
+    let fx = full.width as f64 / net.width as f64;
+    let fy = full.height as f64 / net.height as f64;
+    let mut out = Vec::with_capacity(gw * gh);
+    for py in 0..gh {
+        for px in 0..gw {
+            let u = (((px as f64 + 0.5) * stride as f64) * fx - 0.5)
+                .round()
+                .clamp(0.0, (full.width - 1) as f64) as usize;
+            let v = (((py as f64 + 0.5) * stride as f64) * fy - 0.5)
+                .round()
+                .clamp(0.0, (full.height - 1) as f64) as usize;
+            out.push(v * full.width + u);
+        }
+    }
+    out
+}
+
 /// Positions are relative to `origin` (pixels without depth sit at the camera).
 pub fn pixel_grid(
     depth: &DepthMap,
@@ -268,30 +301,23 @@ pub fn pixel_grid(
         stride_size(net.height, stride),
     );
     let full = depth.size();
-    let fx = full.width as f64 / net.width as f64;
-    let fy = full.height as f64 / net.height as f64;
-    let mut xyz = Vec::with_capacity(gw * gh);
-    for py in 0..gh {
-        for px in 0..gw {
-            let u = (((px as f64 + 0.5) * stride as f64) * fx - 0.5)
-                .round()
-                .clamp(0.0, (full.width - 1) as f64);
-            let v = (((py as f64 + 0.5) * stride as f64) * fy - 0.5)
-                .round()
-                .clamp(0.0, (full.height - 1) as f64);
-            match depth.mm(u as usize, v as usize) {
+    let xyz = grid_pixels(full, net, stride)
+        .into_iter()
+        .map(|i| {
+            let (u, v) = (i % full.width, i / full.width);
+            match depth.mm(u, v) {
                 Some(z) if z > 0.0 => {
-                    let p = k.back_project(u, v, z / 1000.0);
-                    xyz.push([
+                    let p = k.back_project(u as f64, v as f64, z / 1000.0);
+                    [
                         p.x as f32 - origin[0],
                         p.y as f32 - origin[1],
                         p.z as f32 - origin[2],
-                    ]);
+                    ]
                 }
-                _ => xyz.push([-origin[0], -origin[1], -origin[2]]),
+                _ => [-origin[0], -origin[1], -origin[2]],
             }
-        }
-    }
+        })
+        .collect();
     PixelGrid {
         width: gw,
         height: gh,
@@ -379,6 +405,18 @@ pub fn build_sample(
         .iter()
         .map(|&s| pixel_grid(&view.depth, k, net, s, origin))
         .collect();
+    let (pix_xyz, pix_valid, pix_labels) = if cfg.pixel_heads {
+        let idx = grid_pixels(full, net, 1);
+        (
+            grids[0].xyz.clone(),
+            idx.iter().map(|&i| view.depth.raw.data()[i] > 0).collect(),
+            idx.iter()
+                .map(|&i| labels.get(i).copied().unwrap_or(0))
+                .collect(),
+        )
+    } else {
+        (Vec::new(), Vec::new(), Vec::new())
+    };
     let g = |s: usize| &grids[s.trailing_zeros() as usize];
     let pyramid = Pyramid::build(
         &xyz,
@@ -404,6 +442,9 @@ pub fn build_sample(
         pyramid,
         labels: point_labels,
         origin,
+        pix_xyz,
+        pix_valid,
+        pix_labels,
     }
 }
 
@@ -447,7 +488,18 @@ pub fn targets(sample: &Sample, frame: &Frame, objects: &ObjectSet) -> Targets {
             ctr[i * 3 + d] = (c[d] - f64::from(p[d])) as f32;
         }
     }
-    Targets { kp, ctr }
+    let mut pix_ctr = vec![0f32; sample.pix_xyz.len() * 3];
+    for (i, (&l, p)) in sample.pix_labels.iter().zip(&sample.pix_xyz).enumerate() {
+        if l == 0 || !sample.pix_valid[i] {
+            continue;
+        }
+        if let Some((_, _, c)) = posed.iter().find(|(cls, _, _)| *cls == l as usize) {
+            for d in 0..3 {
+                pix_ctr[i * 3 + d] = (c[d] - f64::from(p[d])) as f32;
+            }
+        }
+    }
+    Targets { kp, ctr, pix_ctr }
 }
 
 fn relpos(xyz: &[[f32; 3]], neigh: &[u32], n: usize, k: usize, out: &mut Vec<f32>) {

@@ -184,7 +184,13 @@ impl Predictor {
                     format!("a two-stage model needs its localiser in {}", dir.display()),
                 ));
             }
-            let l = Predictor::load(&dir, ds, device)?;
+            let mut l = Predictor::load(&dir, ds, device)?;
+            if let Ok(v) = std::env::var("RA6D_LOC_MIN_POINTS") {
+                l.min_points = v.parse().unwrap_or(10);
+            }
+            if let Ok(v) = std::env::var("RA6D_LOC_POINTS") {
+                l.set_points(v.parse().unwrap_or(2048))?;
+            }
             if l.info.net.crop.is_some() || l.info.is_student() != info.is_student() {
                 return Err(Error::invalid(
                     dir.join("config.json"),
@@ -384,13 +390,14 @@ impl Predictor {
         let tn = Instant::now();
         let input = data::batch(&[&sample], &self.dev);
         let out = self.net.forward(&input);
+        let pixels = out.pixels.map(|(s, c)| (to_vec(s), to_vec(c)));
         let seg = to_vec(out.seg);
         let kp = to_vec(out.kp);
         let ctr = to_vec(out.ctr);
         t.network += tn.elapsed().as_secs_f64() * 1e3;
         let classes = self.objects.ids.len() + 1;
         let label = argmax_rows(&seg, classes);
-        let (dets, voting, fit) = vote(
+        let (mut dets, voting, fit) = vote(
             &sample.xyz,
             &label,
             &kp,
@@ -403,6 +410,32 @@ impl Predictor {
         );
         t.voting += voting;
         t.fit += fit;
+        if let Some((ps, pc)) = pixels {
+            // the dense heads' centres replace the points' (a localiser)
+            let tv = Instant::now();
+            let centres = pixel_centres(&sample, &ps, &pc, classes, &self.mean_shift, 10);
+            let mut out = Vec::new();
+            for (ci, &obj_id) in self.objects.ids.iter().enumerate() {
+                let Some((c, score)) = centres[ci] else {
+                    continue;
+                };
+                let mut d =
+                    dets.iter()
+                        .find(|d| d.obj_id == obj_id)
+                        .cloned()
+                        .unwrap_or(Detection {
+                            obj_id,
+                            pose: Pose::new(nalgebra::Matrix3::identity(), c * 1000.0),
+                            score,
+                            centre: [0.0; 3],
+                        });
+                d.centre = [c.x, c.y, c.z];
+                d.score = score;
+                out.push(d);
+            }
+            dets = out;
+            t.voting += tv.elapsed().as_secs_f64() * 1e3;
+        }
         dets
     }
 
@@ -603,6 +636,43 @@ impl Predictor {
         }
         Ok(all)
     }
+}
+
+/// Centres from the dense heads: for each class, the pixels labelled as it that have
+/// depth vote (position + centre offset) and MeanShift finds the centre; the score is
+/// the share of the frame's pixels with depth in the centre cluster. `None` for a class
+/// with fewer than `min_pixels` pixels.
+pub(crate) fn pixel_centres(
+    sample: &data::Sample,
+    seg: &[f32],
+    ctr: &[f32],
+    classes: usize,
+    ms: &MeanShiftConfig,
+    min_pixels: usize,
+) -> Vec<Option<(Vector3<f64>, f64)>> {
+    let label = argmax_rows(seg, classes);
+    let o = sample.origin.map(f64::from);
+    let valid = sample.pix_valid.iter().filter(|&&v| v).count().max(1);
+    (1..classes)
+        .map(|cls| {
+            let votes: Vec<Vector3<f64>> = (0..label.len())
+                .filter(|&i| label[i] == cls && sample.pix_valid[i])
+                .map(|i| {
+                    let p = sample.pix_xyz[i];
+                    Vector3::new(
+                        f64::from(p[0]) + f64::from(ctr[i * 3]) + o[0],
+                        f64::from(p[1]) + f64::from(ctr[i * 3 + 1]) + o[1],
+                        f64::from(p[2]) + f64::from(ctr[i * 3 + 2]) + o[2],
+                    )
+                })
+                .collect();
+            if votes.len() < min_pixels {
+                return None;
+            }
+            let m = mean_shift(&votes, ms)?;
+            Some((m.centre, m.inliers.len() as f64 / valid as f64))
+        })
+        .collect()
 }
 
 /// The class with the highest logit of each row of `[rows, classes]`.

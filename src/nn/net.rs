@@ -315,6 +315,36 @@ impl Head {
     }
 }
 
+/// Dense head on an RGB feature map: 2 × (3×3 conv + BN + ReLU), then a 1×1 conv.
+#[derive(Module, Debug)]
+struct PixHead {
+    layers: Vec<ConvBn>,
+    out: Conv2d,
+}
+
+impl PixHead {
+    fn new(cin: usize, width: usize, cout: usize, dev: &Device) -> Self {
+        PixHead {
+            layers: vec![
+                ConvBn::new(cin, width, 3, 1, 1, dev),
+                ConvBn::new(width, width, 3, 1, 1, dev),
+            ],
+            out: Conv2dConfig::new([width, cout], [1, 1]).init(dev),
+        }
+    }
+
+    /// `[B, C, H, W]` → `[B·H·W, cout]`.
+    fn forward(&self, x: Tensor<4>) -> Tensor<2> {
+        let mut y = x;
+        for l in &self.layers {
+            y = relu(l.forward(y));
+        }
+        let y = self.out.forward(y);
+        let [b, c, h, w] = y.dims();
+        y.permute([0, 2, 3, 1]).reshape([b * h * w, c])
+    }
+}
+
 /// Inputs of one batch, with every index offset by sample (see [`super::data`]).
 #[derive(Debug, Clone)]
 pub struct NetInput {
@@ -355,6 +385,9 @@ pub struct NetOutput {
     pub ctr: Tensor<2>,
     /// Fused point-encoder features at levels 1–4 (`[B·N_l, C_l]`), for distillation.
     pub features: Vec<Tensor<2>>,
+    /// Dense heads (`pixel_heads`): segmentation logits `[B·H·W, classes]` and centre
+    /// offsets `[B·H·W, 3]` of every pixel of the network image.
+    pub pixels: Option<(Tensor<2>, Tensor<2>)>,
 }
 
 /// The pose network.
@@ -372,6 +405,8 @@ pub struct PoseNet {
     seg: Head,
     kp: Head,
     ctr: Head,
+    pix_seg: Option<PixHead>,
+    pix_ctr: Option<PixHead>,
     knn: usize,
     offset_skip: bool,
 }
@@ -436,6 +471,12 @@ impl PoseNet {
             seg: Head::new(head_in, cfg.head_width, classes, dev),
             kp: Head::new(head_in, cfg.head_width, 3 * cfg.keypoints, dev),
             ctr: Head::new(head_in, cfg.head_width, 3, dev),
+            pix_seg: cfg
+                .pixel_heads
+                .then(|| PixHead::new(uw[3], cfg.head_width, classes, dev)),
+            pix_ctr: cfg
+                .pixel_heads
+                .then(|| PixHead::new(uw[3], cfg.head_width, 3, dev)),
             knn: cfg.knn,
             offset_skip: cfg.offset_skip,
         }
@@ -499,6 +540,10 @@ impl PoseNet {
             rgb = r;
             p = q;
         }
+        let pixels = match (&self.pix_seg, &self.pix_ctr) {
+            (Some(s), Some(c)) => Some((s.forward(rgb.clone()), c.forward(rgb.clone()))),
+            _ => None,
+        };
         let [b, c, h, w] = rgb.dims();
         let rgb_pts = rgb
             .permute([0, 2, 3, 1])
@@ -518,6 +563,7 @@ impl PoseNet {
             kp,
             ctr,
             features,
+            pixels,
         }
     }
 
@@ -589,7 +635,8 @@ bn_fields!(AttPool: mlp);
 bn_fields!(ResBlock: mlp1, pos1, att1, pos2, att2, mlp2, shortcut);
 bn_fields!(Fuse: p2r_pre, p2r_fuse, r2p_pre, r2p_fuse);
 bn_fields!(Head: layers);
-bn_fields!(PoseNet: fc0, stem, rgb_stages, psp, rgb_up, pt_enc, pt_dec, fuse_enc, fuse_dec, seg, kp, ctr);
+bn_fields!(PixHead: layers);
+bn_fields!(PoseNet: fc0, stem, rgb_stages, psp, rgb_up, pt_enc, pt_dec, fuse_enc, fuse_dec, seg, kp, ctr, pix_seg, pix_ctr);
 
 impl PoseNet {
     /// Sets the momentum of every batch norm: running = (1 − m)·running + m·batch. With

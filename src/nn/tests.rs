@@ -604,3 +604,62 @@ fn optimizer_state_round_trips_through_a_checkpoint() {
     // without the moments the run goes elsewhere: the comparison above can fail
     assert!(worst(&straight, &run(true, true)) > 1e-6);
 }
+
+#[test]
+fn dense_heads_train_and_exact_pixel_offsets_vote_the_centre() {
+    use burn::optim::{AdamConfig, GradientsParams};
+    let mut cfg = PoseNetConfig::tiny();
+    cfg.pixel_heads = true;
+    let (view, fr, k) = frame();
+    let mut rng = data::rng_for(3, 0, 0);
+    let px = data::choose_pixels(&view.depth, None, cfg.points, &mut rng).unwrap();
+    let s = data::build_sample(&cfg, &view, &k, &px, &fr.labels, false, [0.0; 3]);
+    let t = data::targets(&s, &fr, &objects());
+    // one label and position per network pixel (20×15 at 1/8), the box's pixels labelled
+    assert_eq!(s.pix_labels.len(), 20 * 15);
+    let on: Vec<usize> = (0..s.pix_labels.len())
+        .filter(|&i| s.pix_labels[i] == 1)
+        .collect();
+    assert_eq!(on.len(), 5 * 5);
+    // exact offsets and one-hot logits: the votes meet at the GT centre (0, 0, 0.7 m)
+    let seg: Vec<f32> = s
+        .pix_labels
+        .iter()
+        .flat_map(|&l| if l == 1 { [0.0, 5.0] } else { [5.0, 0.0] })
+        .collect();
+    let found = super::infer::pixel_centres(
+        &s,
+        &seg,
+        &t.pix_ctr,
+        2,
+        &super::voting::MeanShiftConfig::default(),
+        10,
+    );
+    let (c, score) = found[0].unwrap();
+    assert!((c - Vector3::new(0.0, 0.0, 0.7)).norm() < 1e-4, "{c}");
+    assert!(score > 0.0 && score < 1.0);
+    // the dense heads have their shapes and their losses fall on a fixed batch
+    let base = Device::flex();
+    base.seed(5);
+    let ad = base.clone().autodiff();
+    let mut net = PoseNet::new(&cfg, 9, 2, &ad);
+    let mut opt = AdamConfig::new().init();
+    let mut first = 0.0;
+    let mut last = 0.0;
+    for step in 0..30 {
+        let out = net.forward(&data::batch(&[&s], &ad));
+        let (ps, pc) = out.pixels.clone().unwrap();
+        assert_eq!(ps.dims(), [300, 2]);
+        assert_eq!(pc.dims(), [300, 3]);
+        let (a, b) = super::train::pixel_losses(ps, pc, &[&s], &[&t], &ad);
+        let loss = a * 2.0 + b;
+        let v = loss.clone().into_scalar::<f32>();
+        if step == 0 {
+            first = v;
+        }
+        last = v;
+        let g = GradientsParams::from_grads(loss.backward(), &net);
+        net = opt.step(5e-3, net, g);
+    }
+    assert!(last < 0.5 * first, "dense loss {first} → {last}");
+}

@@ -241,6 +241,12 @@ fn make_item(
         (Some(cc), Some(j)) => {
             let (cls, centre) = instance_centre(&tf.frame, objects, j);
             let d = objects.diameters[cls - 1];
+            let mut cc = cc.clone();
+            if std::env::var("RA6D_NO_JITTER").is_ok() {
+                cc.jitter_scale = 0.0;
+                cc.jitter_shift = 0.0;
+            }
+            let cc = &cc;
             let w = super::crop::Window::jittered(&tf.frame.k, centre, d, cc, &mut rng)?;
             let c = super::crop::crop(view, &tf.frame.k, &tf.frame.labels, &w, cc.size);
             let o = other.map(|o| super::crop::crop(o, &tf.frame.k, &[], &w, cc.size).view);
@@ -331,6 +337,47 @@ pub fn kp_losses(
         kp: off(out.kp.clone(), kp_targ, n_kp),
         ctr: off(out.ctr.clone(), ctr_targ, 1),
     }
+}
+
+/// The dense heads' losses (localiser): focal segmentation over every pixel, and L1
+/// centre offsets summed over xyz, averaged over each sample's object pixels with depth.
+pub fn pixel_losses(
+    seg: Tensor<2>,
+    ctr: Tensor<2>,
+    samples: &[&Sample],
+    targets: &[&Targets],
+    dev: &Device,
+) -> (Tensor<1>, Tensor<1>) {
+    let b = samples.len();
+    let hw = samples[0].pix_labels.len();
+    let rows = b * hw;
+    let lab: Vec<i64> = samples
+        .iter()
+        .flat_map(|s| s.pix_labels.iter().map(|&l| i64::from(l)))
+        .collect();
+    let lab_t: Tensor<2, Int> = Tensor::from_data(TensorData::new(lab, [rows, 1]), dev);
+    let logp = log_softmax(seg, 1).gather(1, lab_t);
+    let pt = logp.clone().exp();
+    let l_seg = ((pt.neg() + 1.0).powi_scalar(2) * logp).neg().mean();
+    let w: Vec<f32> = samples
+        .iter()
+        .flat_map(|s| {
+            s.pix_labels
+                .iter()
+                .zip(&s.pix_valid)
+                .map(|(&l, &v)| f32::from(u8::from(l > 0 && v)))
+        })
+        .collect();
+    let w_t: Tensor<2> = Tensor::from_data(TensorData::new(w, [rows, 1]), dev);
+    let count = w_t.clone().reshape([b, hw]).sum_dim(1).reshape([b, 1]) + 1e-3;
+    let t: Vec<f32> = targets
+        .iter()
+        .flat_map(|t| t.pix_ctr.iter().copied())
+        .collect();
+    let t: Tensor<2> = Tensor::from_data(TensorData::new(t, [rows, 3]), dev);
+    let d = (ctr - t).abs() * w_t.expand([rows, 3]);
+    let per = d.reshape([b, hw, 3]).sum_dim(2).sum_dim(1).reshape([b, 1]);
+    (l_seg, (per / count).mean())
 }
 
 /// Weights of the distillation loss at one level: the `top` fraction of each sample's
@@ -639,7 +686,14 @@ pub fn train(
                 .iter()
                 .flat_map(|i| i.targets.ctr.iter().copied())
                 .collect();
-            let l = kp_losses(&out, &labels, &kp_t, &ctr_t, b, n, &ad);
+            let mut l = kp_losses(&out, &labels, &kp_t, &ctr_t, b, n, &ad);
+            if let Some((ps, pc)) = out.pixels.clone() {
+                // the localiser's dense heads, reported with the point terms
+                let ts: Vec<&Targets> = items.iter().map(|i| &i.targets).collect();
+                let (a, c) = pixel_losses(ps, pc, &samples, &ts, &ad);
+                l.seg = l.seg + a;
+                l.ctr = l.ctr + c;
+            }
             let l_kp = l.seg.clone() * 2.0 + l.kp.clone() + l.ctr.clone();
             let mut loss = if tc.variant.no_kp_loss {
                 l_kp.clone() * 0.0
