@@ -84,6 +84,12 @@ pub struct Args {
     /// No colour / blur augmentation.
     #[arg(long)]
     no_augment: bool,
+    /// Zoom-in jitter of a crop preset's training crops, `SCALE,SHIFT`: side ×
+    /// U[1 − SCALE, 1 + SCALE], centre shifted by up to ± SHIFT × the projected diameter
+    /// per axis (default 0.25,0.25, GDR-Net's). Not for students (they take the
+    /// teacher's architecture).
+    #[arg(long, value_name = "SCALE,SHIFT")]
+    crop_jitter: Option<String>,
     /// Use at most this many frames (evenly spaced; 0: all).
     #[arg(long, default_value_t = 0)]
     max_frames: usize,
@@ -158,7 +164,27 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     } else {
         None
     };
-    let net = PoseNetConfig::preset(&args.preset).expect("clap checked the preset");
+    let mut net = PoseNetConfig::preset(&args.preset).expect("clap checked the preset");
+    if let Some(j) = &args.crop_jitter {
+        let v: Vec<f64> = j
+            .split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| anyhow::anyhow!("--crop-jitter: expected SCALE,SHIFT, got \"{j}\""))?;
+        let (Some(c), [a, b]) = (net.crop.as_mut(), v.as_slice()) else {
+            anyhow::bail!(
+                "--crop-jitter: expected SCALE,SHIFT for a crop preset (cpu, tiny-crop), got \"{j}\" with --preset {}",
+                args.preset
+            );
+        };
+        if !(0.0..1.0).contains(a) || !(0.0..=1.0).contains(b) || args.teacher.is_some() {
+            anyhow::bail!(
+                "--crop-jitter: SCALE in [0, 1), SHIFT in [0, 1], and not with --teacher"
+            );
+        }
+        c.jitter_scale = *a;
+        c.jitter_shift = *b;
+    }
     let opts = TrainOptions {
         net,
         train: TrainConfig {

@@ -184,13 +184,7 @@ impl Predictor {
                     format!("a two-stage model needs its localiser in {}", dir.display()),
                 ));
             }
-            let mut l = Predictor::load(&dir, ds, device)?;
-            if let Ok(v) = std::env::var("RA6D_LOC_MIN_POINTS") {
-                l.min_points = v.parse().unwrap_or(10);
-            }
-            if let Ok(v) = std::env::var("RA6D_LOC_POINTS") {
-                l.set_points(v.parse().unwrap_or(2048))?;
-            }
+            let l = Predictor::load(&dir, ds, device)?;
             if l.info.net.crop.is_some() || l.info.is_student() != info.is_student() {
                 return Err(Error::invalid(
                     dir.join("config.json"),

@@ -315,7 +315,8 @@ impl Head {
     }
 }
 
-/// Dense head on an RGB feature map: 2 × (3×3 conv + BN + ReLU), then a 1×1 conv.
+/// Dense head on an RGB feature map: a 3×3 conv + BN + ReLU, then a 1×1 conv (light:
+/// it runs on every pixel of the network image).
 #[derive(Module, Debug)]
 struct PixHead {
     layers: Vec<ConvBn>,
@@ -325,10 +326,7 @@ struct PixHead {
 impl PixHead {
     fn new(cin: usize, width: usize, cout: usize, dev: &Device) -> Self {
         PixHead {
-            layers: vec![
-                ConvBn::new(cin, width, 3, 1, 1, dev),
-                ConvBn::new(width, width, 3, 1, 1, dev),
-            ],
+            layers: vec![ConvBn::new(cin, width, 3, 1, 1, dev)],
             out: Conv2dConfig::new([width, cout], [1, 1]).init(dev),
         }
     }
@@ -473,10 +471,10 @@ impl PoseNet {
             ctr: Head::new(head_in, cfg.head_width, 3, dev),
             pix_seg: cfg
                 .pixel_heads
-                .then(|| PixHead::new(uw[3], cfg.head_width, classes, dev)),
+                .then(|| PixHead::new(uw[3], cfg.head_width / 2, classes, dev)),
             pix_ctr: cfg
                 .pixel_heads
-                .then(|| PixHead::new(uw[3], cfg.head_width, 3, dev)),
+                .then(|| PixHead::new(uw[3], cfg.head_width / 2, 3, dev)),
             knn: cfg.knn,
             offset_skip: cfg.offset_skip,
         }

@@ -241,12 +241,6 @@ fn make_item(
         (Some(cc), Some(j)) => {
             let (cls, centre) = instance_centre(&tf.frame, objects, j);
             let d = objects.diameters[cls - 1];
-            let mut cc = cc.clone();
-            if std::env::var("RA6D_NO_JITTER").is_ok() {
-                cc.jitter_scale = 0.0;
-                cc.jitter_shift = 0.0;
-            }
-            let cc = &cc;
             let w = super::crop::Window::jittered(&tf.frame.k, centre, d, cc, &mut rng)?;
             let c = super::crop::crop(view, &tf.frame.k, &tf.frame.labels, &w, cc.size);
             let o = other.map(|o| super::crop::crop(o, &tf.frame.k, &[], &w, cc.size).view);
