@@ -90,6 +90,9 @@ pub struct Args {
     /// teacher's architecture).
     #[arg(long, value_name = "SCALE,SHIFT")]
     crop_jitter: Option<String>,
+    /// Points per cloud instead of the preset's N (a multiple of 256; not for students).
+    #[arg(long)]
+    points: Option<usize>,
     /// Use at most this many frames (evenly spaced; 0: all).
     #[arg(long, default_value_t = 0)]
     max_frames: usize,
@@ -165,6 +168,14 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         None
     };
     let mut net = PoseNetConfig::preset(&args.preset).expect("clap checked the preset");
+    if let Some(n) = args.points {
+        if args.teacher.is_some() {
+            anyhow::bail!("--points: a student takes its teacher's N");
+        }
+        net.points = n;
+        net.check()
+            .map_err(|m| anyhow::anyhow!("--points: {m}"))?;
+    }
     if let Some(j) = &args.crop_jitter {
         let v: Vec<f64> = j
             .split(',')
