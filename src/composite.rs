@@ -156,7 +156,7 @@ fn paste(
         vis_sum += vf;
         e.px_count_visib = Some(n);
         e.visib_fract = Some(vf);
-        e.bbox_visib = bbox(&m);
+        e.bbox_visib = crate::synth::bbox_of(&m);
         info.push(e);
         out_masks.push(m);
     }
@@ -176,7 +176,7 @@ fn paste(
         let all = e.px_count_all.unwrap_or(n).max(1);
         e.px_count_visib = Some(n);
         e.visib_fract = Some(n as f64 / all as f64);
-        e.bbox_visib = bbox(&m);
+        e.bbox_visib = crate::synth::bbox_of(&m);
         gt.push(g.clone());
         info.push(e);
         out_masks.push(m);
@@ -188,29 +188,6 @@ fn paste(
         info,
         masks: out_masks,
         visib: vis_sum / fg_masks.len().max(1) as f64,
-    })
-}
-
-fn bbox(m: &GrayImage) -> Option<[i64; 4]> {
-    let (w, h) = (m.width(), m.height());
-    let (mut u0, mut v0, mut u1, mut v1) = (usize::MAX, usize::MAX, 0, 0);
-    for v in 0..h {
-        for u in 0..w {
-            if m.get(u, v) > 0 {
-                u0 = u0.min(u);
-                v0 = v0.min(v);
-                u1 = u1.max(u);
-                v1 = v1.max(v);
-            }
-        }
-    }
-    (u0 != usize::MAX).then(|| {
-        [
-            u0 as i64,
-            v0 as i64,
-            (u1 - u0 + 1) as i64,
-            (v1 - v0 + 1) as i64,
-        ]
     })
 }
 

@@ -584,7 +584,8 @@ pub fn render_frame(
     }
 }
 
-fn bbox_of(mask: &GrayImage) -> Option<[i64; 4]> {
+/// BOP's `[x, y, w, h]` box of a mask's set pixels, `None` when it has none.
+pub(crate) fn bbox_of(mask: &GrayImage) -> Option<[i64; 4]> {
     let (w, h) = (mask.width(), mask.height());
     let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
     for v in 0..h {
