@@ -10,10 +10,14 @@ use std::path::{Path, PathBuf};
 /// the centre (MeanShift, Gaussian, bandwidth 0.04 m), the centre cluster's inliers vote
 /// for the keypoints, and a Kabsch fit of model to voted keypoints gives the pose.
 ///
+/// A two-stage model (a `localiser/` folder inside MODEL_DIR) first localises each object
+/// on the whole frame, then runs the pose network on a metric crop around it, cut from
+/// the full-resolution frame; an object the localiser misses gets no estimate.
+///
 /// A student reads the aerosol frames, a teacher the clean ones. Writes a BOP results CSV
 /// (default `<dataset>/predictions/<model name>.csv`) and its sidecar `<file>.json` with
 /// the method, condition, model config, variant flags and mean per-stage milliseconds
-/// (read, dehaze, agp, network, voting, fit, total). Timings are per frame as measured
+/// (read, dehaze, localise, agp, network, voting, fit, total). Timings are per frame as measured
 /// inside each frame: with --jobs 1 they are latencies, with more jobs frames share the
 /// cores.
 #[derive(Debug, clap::Args)]
