@@ -116,20 +116,10 @@ impl PoseNetConfig {
         PoseNetConfig {
             preset: "cpu".into(),
             image_scale: 0.5,
-            points: 2048,
-            knn: 16,
-            sub_ratio: 4,
-            point_fc0: 8,
-            point_widths: [16, 32, 64, 128],
-            rgb_stem: 16,
-            rgb_widths: [16, 32, 64, 96],
-            rgb_blocks: [1, 1, 2],
-            rgb_up_widths: [64, 32, 32, 32],
-            head_width: 64,
-            keypoints: 8,
             crop: Some(CropConfig::default()),
             offset_skip: true,
             pixel_heads: false,
+            ..Self::localiser()
         }
     }
 
@@ -184,23 +174,12 @@ impl PoseNetConfig {
         PoseNetConfig {
             preset: "tiny-crop".into(),
             image_scale: 1.0,
-            points: 256,
-            knn: 8,
-            sub_ratio: 4,
-            point_fc0: 4,
-            point_widths: [4, 8, 8, 8],
-            rgb_stem: 4,
-            rgb_widths: [4, 8, 8, 8],
-            rgb_blocks: [1, 1, 1],
-            rgb_up_widths: [8, 8, 4, 4],
-            head_width: 8,
-            keypoints: 8,
             crop: Some(CropConfig {
                 size: 32,
                 ..CropConfig::default()
             }),
             offset_skip: true,
-            pixel_heads: false,
+            ..Self::tiny()
         }
     }
 

@@ -99,6 +99,12 @@ impl ObjectSet {
         })
     }
 
+    /// The 3-D centre (m, camera frame) of class `cls` (1-based) at `pose` (t in mm).
+    pub fn posed_centre(&self, cls: usize, pose: &Pose) -> nalgebra::Vector3<f64> {
+        let c = self.centres[cls - 1];
+        pose.r * nalgebra::Vector3::new(c[0], c[1], c[2]) + pose.t / 1000.0
+    }
+
     /// Class of an object id (1-based), if the model knows it.
     pub fn class_of(&self, obj_id: u32) -> Option<usize> {
         self.ids.iter().position(|&o| o == obj_id).map(|i| i + 1)

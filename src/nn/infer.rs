@@ -345,8 +345,7 @@ impl Predictor {
             .filter_map(|e| {
                 let cls = self.objects.class_of(e.obj_id)?;
                 let p = e.pose();
-                let c = self.objects.centres[cls - 1];
-                let g = p.r * Vector3::new(c[0], c[1], c[2]) + p.t / 1000.0;
+                let g = self.objects.posed_centre(cls, &p);
                 Some(Detection {
                     obj_id: e.obj_id,
                     pose: p,
@@ -604,9 +603,7 @@ impl Predictor {
                 continue;
             }
             out.instances += 1;
-            let pose = e.pose();
-            let c = self.objects.centres[cls - 1];
-            let g = pose.r * Vector3::new(c[0], c[1], c[2]) + pose.t / 1000.0;
+            let g = self.objects.posed_centre(cls, &e.pose());
             let diam = self.objects.diameters[cls - 1];
             let Some(d) = found.iter().find(|d| d.obj_id == e.obj_id) else {
                 continue;

@@ -211,8 +211,7 @@ fn item_refs(set: &[TrainFrame], crop: bool) -> Vec<ItemRef> {
 /// The 3-D centre (m) of instance `j` of a frame.
 fn instance_centre(frame: &Frame, objects: &ObjectSet, j: usize) -> (usize, [f64; 3]) {
     let (cls, pose) = &frame.poses[j];
-    let c = objects.centres[cls - 1];
-    let q = pose.r * nalgebra::Vector3::new(c[0], c[1], c[2]) + pose.t / 1000.0;
+    let q = objects.posed_centre(*cls, pose);
     (*cls, [q.x, q.y, q.z])
 }
 
