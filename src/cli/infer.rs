@@ -68,6 +68,17 @@ pub struct Args {
     /// sidecar's method name says so.
     #[arg(long)]
     oracle_centres: bool,
+    /// How the second stage turns its outputs into a pose: `keypoints` (FFB6D's voted
+    /// keypoints and Kabsch) or `coords` (a robust Kabsch of the coordinate head's dense
+    /// model-frame correspondences; models with a coordinate head).
+    #[arg(long, value_enum, default_value = "keypoints")]
+    fit: Fit,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Fit {
+    Keypoints,
+    Coords,
 }
 
 fn model_name(dir: &Path) -> String {
@@ -100,6 +111,15 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             anyhow::bail!("--oracle-centres needs a two-stage model (with a localiser)");
         }
         pred.oracle_centres = true;
+    }
+    if args.fit == Fit::Coords {
+        if !pred.info.net.coord_head {
+            anyhow::bail!(
+                "--fit coords: {} has no coordinate head (net.coord_head)",
+                args.model.join("config.json").display()
+            );
+        }
+        pred.fit_coords = true;
     }
     let objects = match &args.objects {
         Some(s) => {
@@ -245,6 +265,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let extra = serde_json::json!({
         "model": args.model.display().to_string(),
         "model_config": pred.info.net,
+        "fit": if pred.fit_coords { "coords" } else { "keypoints" },
         "objects": pred.info.objects,
         "dehaze": pred.info.dehaze,
         "variant": {

@@ -215,6 +215,8 @@ pub struct Targets {
     pub ctr: Vec<f32>,
     /// Dense heads: offsets pixel → centre `[H·W, 3]` (0 off objects and without depth).
     pub pix_ctr: Vec<f32>,
+    /// Model-frame position of every point `[N, 3]` (m; 0 on background).
+    pub coord: Vec<f32>,
 }
 
 /// Box-downscales by `1 / scale` (an integer factor).
@@ -460,6 +462,7 @@ pub fn targets(sample: &Sample, frame: &Frame, objects: &ObjectSet) -> Targets {
     let n = sample.xyz.len();
     let mut kp = vec![0f32; n * 3 * n_kp];
     let mut ctr = vec![0f32; n * 3];
+    let mut coord = vec![0f32; n * 3];
     let posed: Vec<(usize, Vec<[f64; 3]>, [f64; 3])> = frame
         .poses
         .iter()
@@ -493,6 +496,18 @@ pub fn targets(sample: &Sample, frame: &Frame, objects: &ObjectSet) -> Targets {
         for d in 0..3 {
             ctr[i * 3 + d] = (c[d] - f64::from(p[d])) as f32;
         }
+        if let Some((_, pose)) = frame.poses.iter().find(|(cls, _)| *cls == l) {
+            let o = sample.origin;
+            let cam = nalgebra::Vector3::new(
+                f64::from(p[0] + o[0]),
+                f64::from(p[1] + o[1]),
+                f64::from(p[2] + o[2]),
+            );
+            let m = pose.r.transpose() * (cam - pose.t / 1000.0);
+            for d in 0..3 {
+                coord[i * 3 + d] = m[d] as f32;
+            }
+        }
     }
     let mut pix_ctr = vec![0f32; sample.pix_xyz.len() * 3];
     for (i, (&l, p)) in sample.pix_labels.iter().zip(&sample.pix_xyz).enumerate() {
@@ -505,7 +520,12 @@ pub fn targets(sample: &Sample, frame: &Frame, objects: &ObjectSet) -> Targets {
             }
         }
     }
-    Targets { kp, ctr, pix_ctr }
+    Targets {
+        kp,
+        ctr,
+        pix_ctr,
+        coord,
+    }
 }
 
 fn relpos(xyz: &[[f32; 3]], neigh: &[u32], n: usize, k: usize, out: &mut Vec<f32>) {

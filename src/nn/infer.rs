@@ -4,7 +4,7 @@
 use super::data::{self, ObjectSet};
 use super::model::{self, DehazeSpec, ModelInfo};
 use super::net::PoseNet;
-use super::voting::{kabsch, mean_shift, MeanShiftConfig};
+use super::voting::{kabsch, mean_shift, robust_kabsch, MeanShiftConfig};
 use crate::attention::{cap, dcp, CapParams, DcpParams, Dehazed};
 use crate::dataset::{Dataset, FrameRef};
 use crate::error::{Error, Result};
@@ -145,6 +145,9 @@ pub struct Predictor {
     /// Diagnostics: the second stage on the ground-truth centres instead of the
     /// localiser's (the pose stage's own accuracy; not a method).
     pub oracle_centres: bool,
+    /// Fit the second stage's poses to the coordinate head's dense model-frame
+    /// correspondences instead of the voted keypoints (models with `coord_head`).
+    pub fit_coords: bool,
 }
 
 /// The folder of a two-stage model's first stage.
@@ -207,6 +210,7 @@ impl Predictor {
             points: 0,
             localiser,
             oracle_centres: false,
+            fit_coords: false,
         })
         .map(|mut p| {
             p.points = p.info.net.points;
@@ -395,6 +399,7 @@ impl Predictor {
             &label,
             &kp,
             &ctr,
+            None,
             &self.objects,
             &self.mean_shift,
             self.min_points,
@@ -484,6 +489,7 @@ impl Predictor {
         let seg = to_vec(out.seg);
         let kp = to_vec(out.kp);
         let ctr = to_vec(out.ctr);
+        let coord = out.coord.filter(|_| self.fit_coords).map(to_vec);
         t.network += tn.elapsed().as_secs_f64() * 1e3;
         let classes = self.objects.ids.len() + 1;
         let n = cfg.points;
@@ -496,6 +502,7 @@ impl Predictor {
                 &label,
                 &kp[b * n * 3 * n_kp..(b + 1) * n * 3 * n_kp],
                 &ctr[b * n * 3..(b + 1) * n * 3],
+                coord.as_ref().map(|c| &c[b * n * 3..(b + 1) * n * 3]),
                 &self.objects,
                 &self.mean_shift,
                 self.min_points,
@@ -681,7 +688,8 @@ pub fn argmax_rows(logits: &[f32], classes: usize) -> Vec<usize> {
 /// Poses from per-point outputs: for each object, the points labelled as it vote for the
 /// centre (point + centre offset, MeanShift); the centre cluster's inliers vote for each
 /// keypoint (point + keypoint offset, MeanShift); Kabsch fits the model's centre and
-/// keypoints to the voted ones. `only`: vote for this class alone (a crop's object);
+/// keypoints to the voted ones — or, given `coord` (the coordinate head's model-frame
+/// position of every point), a [`robust_kabsch`] of the inliers' correspondences. `only`: vote for this class alone (a crop's object);
 /// `origin` is added back to positions taken relative to it. Returns the detections and
 /// the milliseconds spent voting and fitting.
 #[allow(clippy::too_many_arguments)]
@@ -690,6 +698,7 @@ pub fn vote(
     label: &[usize],
     kp: &[f32],
     ctr: &[f32],
+    coord: Option<&[f32]>,
     objects: &ObjectSet,
     ms: &MeanShiftConfig,
     min_points: usize,
@@ -732,6 +741,22 @@ pub fn vote(
         } else {
             pts.clone()
         };
+        if let Some(co) = coord {
+            let tf = Instant::now();
+            let (m, c): (Vec<_>, Vec<_>) = voters.iter().map(|&i| (off(co, i * 3), p(i))).unzip();
+            let floor = 0.02 * objects.diameters[ci];
+            if let Some((r, tr, _)) = robust_kabsch(&m, &c, floor) {
+                dets.push(Detection {
+                    obj_id,
+                    pose: Pose::new(r, tr * 1000.0),
+                    score: cm.inliers.len() as f64 / n as f64,
+                    centre: [cm.centre.x, cm.centre.y, cm.centre.z],
+                });
+            }
+            t_vote += (tv.elapsed() - tf.elapsed()).as_secs_f64() * 1e3;
+            t_fit += tf.elapsed().as_secs_f64() * 1e3;
+            continue;
+        }
         let mut found = vec![cm.centre];
         let mut model_pts = vec![Vector3::from(objects.centres[ci])];
         for j in 0..n_kp {

@@ -313,7 +313,7 @@ fn a_tiny_network_learns_a_fixed_batch() {
     let mut losses = Vec::new();
     for _ in 0..40 {
         let out = net.forward(&data::batch(&[&s, &s2], &ad));
-        let l = kp_losses(&out, &labels, &kp, &ctr, 2, cfg.points, &ad);
+        let l = kp_losses(&out, &labels, &kp, &ctr, None, 2, cfg.points, &ad);
         let loss = l.seg * 2.0 + l.kp + l.ctr;
         losses.push(loss.clone().into_scalar::<f32>());
         let g = GradientsParams::from_grads(loss.backward(), &net);
@@ -360,6 +360,7 @@ fn voting_on_exact_offsets_recovers_the_pose() {
         &label,
         &tg.kp,
         &tg.ctr,
+        None,
         &objects(),
         &MeanShiftConfig::default(),
         10,
@@ -379,6 +380,7 @@ fn voting_on_exact_offsets_recovers_the_pose() {
         &none,
         &tg.kp,
         &tg.ctr,
+        None,
         &objects(),
         &MeanShiftConfig::default(),
         10,
@@ -396,6 +398,7 @@ fn voting_on_exact_offsets_recovers_the_pose() {
         &label,
         &tgo.kp,
         &tgo.ctr,
+        None,
         &objects(),
         &MeanShiftConfig::default(),
         10,
@@ -409,6 +412,30 @@ fn voting_on_exact_offsets_recovers_the_pose() {
         dets[0].pose.t
     );
     assert!((dets[0].centre[2] * 1000.0 - t.z).abs() < 30.0);
+    // the ground-truth model-frame coordinates through the coordinate fit: the same pose
+    let (dets, _, _) = vote(
+        &so.xyz,
+        &label,
+        &tgo.kp,
+        &tgo.ctr,
+        Some(&tgo.coord),
+        &objects(),
+        &MeanShiftConfig::default(),
+        10,
+        Some(1),
+        o,
+    );
+    assert_eq!(dets.len(), 1);
+    assert!(
+        (dets[0].pose.r - r).abs().max() < 1e-4,
+        "R {}",
+        dets[0].pose.r
+    );
+    assert!(
+        (dets[0].pose.t - t).abs().max() < 1e-2,
+        "t {}",
+        dets[0].pose.t
+    );
 }
 
 #[test]
@@ -525,6 +552,7 @@ fn ground_truth_labels_and_noisy_offsets_vote_to_99_percent() {
                 &label,
                 &kp,
                 &ctr,
+                None,
                 &objs,
                 &MeanShiftConfig::default(),
                 10,
@@ -553,7 +581,7 @@ fn optimizer_state_round_trips_through_a_checkpoint() {
     let (s, t) = sample(0, true);
     let step = |net: PoseNet, opt: &mut burn::optim::ModuleOptimizer, ad: &Device| {
         let out = net.forward(&data::batch(&[&s], ad));
-        let l = kp_losses(&out, &s.labels, &t.kp, &t.ctr, 1, cfg.points, ad);
+        let l = kp_losses(&out, &s.labels, &t.kp, &t.ctr, None, 1, cfg.points, ad);
         let loss = l.seg * 2.0 + l.kp + l.ctr;
         let g = GradientsParams::from_grads(loss.backward(), &net);
         opt.step(5e-3, net, g)

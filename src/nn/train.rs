@@ -293,14 +293,18 @@ pub struct KpLosses {
     pub kp: Tensor<1>,
     /// Centre offsets (L1).
     pub ctr: Tensor<1>,
+    /// Model-frame coordinates (L1), with a coordinate head and its targets.
+    pub coord: Option<Tensor<1>>,
 }
 
 /// FFB6D's losses on a batch of `b` samples of `n` points.
+#[allow(clippy::too_many_arguments)]
 pub fn kp_losses(
     out: &NetOutput,
     labels: &[u8],
     kp_targ: &[f32],
     ctr_targ: &[f32],
+    coord_targ: Option<&[f32]>,
     b: usize,
     n: usize,
     dev: &Device,
@@ -329,6 +333,7 @@ pub fn kp_losses(
         seg,
         kp: off(out.kp.clone(), kp_targ, n_kp),
         ctr: off(out.ctr.clone(), ctr_targ, 1),
+        coord: out.coord.clone().zip(coord_targ).map(|(c, t)| off(c, t, 1)),
     }
 }
 
@@ -651,6 +656,7 @@ pub fn train(
             })
         };
         let mut sums = [0f64; 5];
+        let mut coord_sum = 0f64;
         let mut steps = 0usize;
         progress.start(per_epoch as u64, &format!("epoch {}", epoch + 1));
         // where the epoch's time goes: waiting for the loader, forward, backward + step
@@ -679,7 +685,11 @@ pub fn train(
                 .iter()
                 .flat_map(|i| i.targets.ctr.iter().copied())
                 .collect();
-            let mut l = kp_losses(&out, &labels, &kp_t, &ctr_t, b, n, &ad);
+            let coord_t: Vec<f32> = items
+                .iter()
+                .flat_map(|i| i.targets.coord.iter().copied())
+                .collect();
+            let mut l = kp_losses(&out, &labels, &kp_t, &ctr_t, Some(&coord_t), b, n, &ad);
             if let Some((ps, pc)) = out.pixels.clone() {
                 // the localiser's dense heads, reported with the point terms
                 let ts: Vec<&Targets> = items.iter().map(|i| &i.targets).collect();
@@ -687,7 +697,11 @@ pub fn train(
                 l.seg = l.seg + a;
                 l.ctr = l.ctr + c;
             }
-            let l_kp = l.seg.clone() * 2.0 + l.kp.clone() + l.ctr.clone();
+            let mut l_kp = l.seg.clone() * 2.0 + l.kp.clone() + l.ctr.clone();
+            if let Some(c) = l.coord.clone() {
+                coord_sum += f64::from(c.clone().into_scalar::<f32>());
+                l_kp = l_kp + c;
+            }
             let mut loss = if tc.variant.no_kp_loss {
                 l_kp.clone() * 0.0
             } else {
@@ -756,6 +770,13 @@ pub fn train(
             1e3 * prof[2] / steps.max(1) as f64
         ));
         let _ = prod.join();
+        if cfg.coord_head {
+            log(&format!(
+                "epoch {}: coordinate loss {:.4}",
+                epoch + 1,
+                coord_sum / steps.max(1) as f64
+            ));
+        }
         let m = |i: usize| sums[i] / steps.max(1) as f64;
         let entry = EpochLog {
             epoch: epoch + 1,

@@ -209,6 +209,37 @@ pub fn kabsch(a: &[Vector3<f64>], b: &[Vector3<f64>]) -> Option<(Matrix3<f64>, V
     Some((r, t))
 }
 
+/// A robust [`kabsch`] of dense correspondences (model-frame points `a` predicted for
+/// camera-frame points `b`): fit all, then refit up to 5 times on the pairs whose
+/// residual |R·a + t − b| is at most max(2.5 × the median residual, `floor`), until the
+/// kept set stops changing. Returns the pose and the share of pairs kept.
+pub fn robust_kabsch(
+    a: &[Vector3<f64>],
+    b: &[Vector3<f64>],
+    floor: f64,
+) -> Option<(Matrix3<f64>, Vector3<f64>, f64)> {
+    let (mut r, mut t) = kabsch(a, b)?;
+    let mut kept: Vec<usize> = (0..a.len()).collect();
+    for _ in 0..5 {
+        let res: Vec<f64> = a
+            .iter()
+            .zip(b)
+            .map(|(p, q)| (r * p + t - q).norm())
+            .collect();
+        let mut sorted = res.clone();
+        sorted.sort_by(f64::total_cmp);
+        let thr = (2.5 * sorted[sorted.len() / 2]).max(floor);
+        let next: Vec<usize> = (0..a.len()).filter(|&i| res[i] <= thr).collect();
+        if next.len() < 3 || next == kept {
+            break;
+        }
+        let (sa, sb): (Vec<_>, Vec<_>) = next.iter().map(|&i| (a[i], b[i])).unzip();
+        (r, t) = kabsch(&sa, &sb)?;
+        kept = next;
+    }
+    Some((r, t, kept.len() as f64 / a.len() as f64))
+}
+
 /// Pose from keypoint votes: [`mean_shift`] on each keypoint's votes, then [`kabsch`]
 /// from the model keypoints to the resulting centres.
 ///
@@ -477,6 +508,25 @@ mod tests {
         assert!(s.windows(2).all(|w| w[0] < w[1]));
         assert_eq!(s[0], 0);
         assert!(*s.last().unwrap() < 1000);
+    }
+
+    #[test]
+    fn robust_kabsch_ignores_a_third_of_wrong_correspondences() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let r = random_rotation(&mut rng);
+        let t = Vector3::new(0.1, -0.05, 0.7);
+        let a: Vec<Vector3<f64>> = (0..300).map(|_| uniform_vec(&mut rng, 0.08)).collect();
+        let mut b: Vec<Vector3<f64>> = a.iter().map(|p| r * p + t).collect();
+        for q in b.iter_mut().step_by(3) {
+            *q += uniform_vec(&mut rng, 0.05) + Vector3::new(0.0, 0.0, 0.06);
+        }
+        let (re, te, share) = robust_kabsch(&a, &b, 1e-3).expect("fit");
+        assert!((re - r).norm() < 1e-9, "rotation {}", (re - r).norm());
+        assert!((te - t).norm() < 1e-9, "translation {}", (te - t).norm());
+        assert!((share - 200.0 / 300.0).abs() < 1e-9, "kept {share}");
+        // the plain fit is pulled off by the outliers
+        let (rp, _) = kabsch(&a, &b).expect("fit");
+        assert!((rp - r).norm() > 1e-3);
     }
 
     #[test]
