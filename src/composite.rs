@@ -21,7 +21,7 @@ use crate::error::{Error, Result};
 use crate::image::GrayImage;
 use crate::io::png;
 use crate::progress::Progress;
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -268,10 +268,8 @@ pub fn run(cfg: &CompositeConfig, progress: &dyn Progress) -> Result<CompositeRe
                     .map(|k| png::read_mask(&f.scene.mask_visib_path(f.im_id, k)))
                     .collect::<Result<Vec<_>>>()?;
                 let ids: Vec<u32> = gt.iter().map(|e| e.obj_id).collect();
-                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(crate::synth::noise::hash(
-                    cfg.seed,
-                    &[u64::from(f.scene.id), u64::from(f.im_id)],
-                ));
+                let mut rng =
+                    crate::seed::rng(cfg.seed, &[u64::from(f.scene.id), u64::from(f.im_id)]);
                 let mut out = SceneOut::new();
                 let (mut written, mut vis) = (0usize, 0.0);
                 let mut skipped = false;

@@ -49,6 +49,10 @@ pub enum Error {
     /// A bad argument that is not tied to one file (for example an unknown object name).
     #[error("{0}")]
     Usage(String),
+    /// A bug: something ra6d itself got wrong (a worker thread panicked), reported
+    /// instead of lost.
+    #[error("internal error: {0}")]
+    Internal(String),
 }
 
 /// Result alias for the library.

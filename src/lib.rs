@@ -30,6 +30,7 @@ pub mod nn;
 pub mod progress;
 pub mod refine;
 pub mod report;
+pub mod seed;
 pub mod stats;
 pub mod synth;
 

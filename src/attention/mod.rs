@@ -28,6 +28,29 @@ pub struct Dehazed {
     pub airlight: [f32; 3],
 }
 
+/// A restoration method ready to run — the learned network or a prior — the one dispatch
+/// that `ra6d dehaze`, `train` and `infer` share.
+#[derive(Debug, Clone)]
+pub enum Restorer {
+    /// The learned SCANet-style network.
+    Net(std::sync::Arc<net::Dehazer>),
+    /// Dark channel prior.
+    Dcp(DcpParams),
+    /// Colour attenuation prior.
+    Cap(CapParams),
+}
+
+impl Restorer {
+    /// Restored image and attention map.
+    pub fn run(&self, img: &RgbImage) -> Dehazed {
+        match self {
+            Restorer::Net(n) => n.run(img),
+            Restorer::Dcp(p) => dcp(img, p),
+            Restorer::Cap(p) => cap(img, p),
+        }
+    }
+}
+
 /// Luminance Y = 0.299R + 0.587G + 0.114B of an 8-bit RGB image, in [0, 255].
 pub fn luminance(img: &RgbImage) -> Vec<f32> {
     img.data()

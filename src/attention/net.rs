@@ -1013,9 +1013,7 @@ mod tests {
         let n = 2 * 16 * 24;
         let v = |k: u64, len: usize| -> Vec<f32> {
             (0..len as u64)
-                .map(|i| {
-                    crate::synth::noise::unit(crate::synth::noise::hash(seed + k, &[i])) as f32
-                })
+                .map(|i| crate::seed::unit(crate::seed::hash(seed + k, &[i])) as f32)
                 .collect()
         };
         let clean = v(1, 3 * n);

@@ -1,7 +1,7 @@
 //! `ra6d dehaze` over a dataset: restored images and attention maps for the aerosol half
 //! of every frame, in parallel, resumable (existing outputs are kept unless forced).
 
-use super::{cap, dcp, target, CapParams, DcpParams};
+use super::{target, Restorer};
 use crate::dataset::{Condition, Dataset, Scene};
 use crate::error::{Error, Result};
 use crate::io::{exr, png};
@@ -10,12 +10,8 @@ use crate::progress::{run_batch, BatchReport, Progress};
 /// The attention source.
 #[derive(Debug, Clone)]
 pub enum Method {
-    /// The learned SCANet-style network.
-    Net(std::sync::Arc<super::net::Dehazer>),
-    /// Dark channel prior.
-    Dcp(DcpParams),
-    /// Colour attenuation prior.
-    Cap(CapParams),
+    /// A restoration: the network or a prior.
+    Restore(Restorer),
     /// The pair-derived target (attention only; needs the clean half).
     Target,
 }
@@ -54,18 +50,8 @@ fn one(scene: &Scene, im: u32, method: &Method) -> Result<()> {
             }
             exr::write_float_map(&scene.attention_path(im), &target(&clean, &hazy))
         }
-        Method::Dcp(p) => {
-            let d = dcp(&hazy, p);
-            png::write_rgb(&scene.restored_path(im), &d.restored)?;
-            exr::write_float_map(&scene.attention_path(im), &d.attention)
-        }
-        Method::Net(n) => {
-            let d = n.run(&hazy);
-            png::write_rgb(&scene.restored_path(im), &d.restored)?;
-            exr::write_float_map(&scene.attention_path(im), &d.attention)
-        }
-        Method::Cap(p) => {
-            let d = cap(&hazy, p);
+        Method::Restore(r) => {
+            let d = r.run(&hazy);
             png::write_rgb(&scene.restored_path(im), &d.restored)?;
             exr::write_float_map(&scene.attention_path(im), &d.attention)
         }

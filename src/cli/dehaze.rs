@@ -2,7 +2,7 @@
 
 use super::{Status, Ui};
 use ra6d::attention::run::{dehaze_dataset, DehazeConfig, Method};
-use ra6d::attention::{CapParams, DcpParams};
+use ra6d::attention::{CapParams, DcpParams, Restorer};
 
 /// Write `aerosol/restored/*.png` and `aerosol/attention/*.exr` (one float32 channel `Y`,
 /// [0, 1], high = unreliable) for every frame of a split.
@@ -40,16 +40,16 @@ enum MethodArg {
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let (ds, objects) = args.select.open()?;
     let method = match args.method {
-        MethodArg::Dcp => Method::Dcp(DcpParams::default()),
-        MethodArg::Cap => Method::Cap(CapParams::default()),
+        MethodArg::Dcp => Method::Restore(Restorer::Dcp(DcpParams::default())),
+        MethodArg::Cap => Method::Restore(Restorer::Cap(CapParams::default())),
         MethodArg::Target => Method::Target,
         MethodArg::Net => {
             let dir = args.model.as_ref().ok_or_else(|| {
                 anyhow::anyhow!("--method net: pass --model MODEL_DIR (from `ra6d train-dehaze`)")
             })?;
-            Method::Net(std::sync::Arc::new(ra6d::attention::net::Dehazer::load(
-                dir,
-            )?))
+            Method::Restore(Restorer::Net(std::sync::Arc::new(
+                ra6d::attention::net::Dehazer::load(dir)?,
+            )))
         }
     };
     let cfg = DehazeConfig {

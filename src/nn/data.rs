@@ -14,7 +14,7 @@ use crate::camera::Intrinsics;
 use crate::geometry::Pose;
 use crate::image::{DepthMap, FloatMap, ImageSize, RgbImage};
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 
 /// ImageNet mean and standard deviation (RGB in [0, 1]).
 const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
@@ -619,5 +619,5 @@ pub fn batch(samples: &[&Sample], dev: &Device) -> NetInput {
 
 /// A seeded RNG for (seed, epoch, frame).
 pub fn rng_for(seed: u64, epoch: u64, frame: u64) -> rand_chacha::ChaCha8Rng {
-    rand_chacha::ChaCha8Rng::seed_from_u64(crate::synth::noise::hash(seed, &[epoch, frame]))
+    crate::seed::rng(seed, &[epoch, frame])
 }

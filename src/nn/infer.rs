@@ -2,10 +2,10 @@
 //! Kabsch fit → BOP estimates, with per-stage timings.
 
 use super::data::{self, ObjectSet};
-use super::model::{self, DehazeSpec, ModelInfo};
+use super::model::{self, ModelInfo};
 use super::net::PoseNet;
 use super::voting::{kabsch, mean_shift, robust_kabsch, MeanShiftConfig};
-use crate::attention::{cap, dcp, CapParams, DcpParams, Dehazed};
+use crate::attention::Restorer;
 use crate::dataset::{Dataset, FrameRef};
 use crate::error::{Error, Result};
 use crate::geometry::Pose;
@@ -13,55 +13,7 @@ use crate::image::RgbImage;
 use burn::tensor::Device;
 use nalgebra::Vector3;
 use std::path::Path;
-use std::sync::Arc;
 use std::time::Instant;
-
-/// A dehazing method ready to run.
-#[derive(Debug, Clone)]
-pub enum Dehaze {
-    /// The learned network.
-    Net(Arc<crate::attention::net::Dehazer>),
-    /// Dark channel prior.
-    Dcp(DcpParams),
-    /// Colour attenuation prior.
-    Cap(CapParams),
-}
-
-impl Dehaze {
-    /// Resolves a spec; a relative `model` path is taken from `base` (the pose model
-    /// directory), then from the working directory.
-    pub fn from_spec(spec: &DehazeSpec, base: &Path) -> Result<Dehaze> {
-        match spec.method.as_str() {
-            "net" => {
-                let m = spec.model.as_ref().ok_or_else(|| {
-                    Error::Usage("dehaze method net needs a model directory".into())
-                })?;
-                let dir = if m.is_absolute() || !base.join(m).exists() {
-                    m.clone()
-                } else {
-                    base.join(m)
-                };
-                Ok(Dehaze::Net(Arc::new(crate::attention::net::Dehazer::load(
-                    &dir,
-                )?)))
-            }
-            "dcp" => Ok(Dehaze::Dcp(DcpParams::default())),
-            "cap" => Ok(Dehaze::Cap(CapParams::default())),
-            other => Err(Error::Usage(format!(
-                "dehaze method: expected net, dcp or cap, got \"{other}\""
-            ))),
-        }
-    }
-
-    /// Restored image and attention map.
-    pub fn run(&self, img: &RgbImage) -> Dehazed {
-        match self {
-            Dehaze::Net(n) => n.run(img),
-            Dehaze::Dcp(p) => dcp(img, p),
-            Dehaze::Cap(p) => cap(img, p),
-        }
-    }
-}
 
 /// Mean milliseconds of each stage.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
@@ -133,7 +85,7 @@ pub struct Predictor {
     net: PoseNet,
     dev: Device,
     objects: ObjectSet,
-    dehaze: Option<Dehaze>,
+    dehaze: Option<Restorer>,
     /// MeanShift settings.
     pub mean_shift: MeanShiftConfig,
     /// Fewest points labelled as an object to vote for it.
@@ -175,7 +127,7 @@ impl Predictor {
         let (info, net) = model::load(model_dir, &dev)?;
         let objects = model::objects(&info, ds)?;
         let dehaze = match &info.dehaze {
-            Some(spec) if info.is_student() => Some(Dehaze::from_spec(spec, model_dir)?),
+            Some(spec) if info.is_student() => Some(spec.restorer(model_dir)?),
             _ => None,
         };
         let localiser = if info.net.crop.is_some() {

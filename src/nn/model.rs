@@ -23,6 +23,34 @@ pub struct DehazeSpec {
     pub model: Option<PathBuf>,
 }
 
+impl DehazeSpec {
+    /// The restoration it names; a relative `model` path is taken from `base` (the pose
+    /// model directory), then from the working directory.
+    pub fn restorer(&self, base: &Path) -> crate::Result<crate::attention::Restorer> {
+        use crate::attention::{CapParams, DcpParams, Restorer};
+        match self.method.as_str() {
+            "net" => {
+                let m = self.model.as_ref().ok_or_else(|| {
+                    crate::Error::Usage("dehaze method net needs a model directory".into())
+                })?;
+                let dir = if m.is_absolute() || !base.join(m).exists() {
+                    m.clone()
+                } else {
+                    base.join(m)
+                };
+                Ok(Restorer::Net(std::sync::Arc::new(
+                    crate::attention::net::Dehazer::load(&dir)?,
+                )))
+            }
+            "dcp" => Ok(Restorer::Dcp(DcpParams::default())),
+            "cap" => Ok(Restorer::Cap(CapParams::default())),
+            other => Err(crate::Error::Usage(format!(
+                "dehaze method: expected net, dcp or cap, got \"{other}\""
+            ))),
+        }
+    }
+}
+
 /// One epoch of the training history.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpochLog {

@@ -12,9 +12,9 @@
 
 use super::config::{PoseNetConfig, Role, TrainConfig};
 use super::data::{self, Frame, ObjectSet, Sample, Targets, View};
-use super::infer::Dehaze;
 use super::model::{self, DehazeSpec, EpochLog, ModelInfo};
 use super::net::{NetOutput, PoseNet};
+use crate::attention::Restorer;
 use crate::dataset::{Condition, Dataset, FrameRef};
 use crate::error::{Error, Result};
 use burn::module::Module;
@@ -109,7 +109,7 @@ fn load_frames(
     scale: f64,
     want_clean: bool,
     want_aerosol: bool,
-    aerosol: Option<(&Dehaze, bool)>,
+    aerosol: Option<(&Restorer, bool)>,
 ) -> Result<Vec<TrainFrame>> {
     use rayon::prelude::*;
     let mut gts = std::collections::BTreeMap::new();
@@ -497,7 +497,7 @@ pub fn train(
             let spec = opts.dehaze.clone().ok_or_else(|| {
                 Error::Usage("a student needs a dehazing method (--dehaze)".into())
             })?;
-            Some((Dehaze::from_spec(&spec, &opts.out)?, spec))
+            Some((spec.restorer(&opts.out)?, spec))
         }
         _ => None,
     };
@@ -769,7 +769,18 @@ pub fn train(
             1e3 * prof[1] / steps.max(1) as f64,
             1e3 * prof[2] / steps.max(1) as f64
         ));
-        let _ = prod.join();
+        if let Err(panic) = prod.join() {
+            let msg = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "no message".into());
+            return Err(Error::Internal(format!(
+                "epoch {}: the training data loader panicked ({msg}); the checkpoint of epoch {} is kept",
+                epoch + 1,
+                epoch
+            )));
+        }
         if cfg.coord_head {
             log(&format!(
                 "epoch {}: coordinate loss {:.4}",

@@ -182,7 +182,7 @@ mod tests {
         let mut samples = Vec::new();
         let (mut a, mut e) = (Vec::new(), Vec::new());
         for i in 0..5000u64 {
-            let h = crate::synth::noise::hash(3, &[i]);
+            let h = crate::seed::hash(3, &[i]);
             let att = ((h % 97) as f32) / 96.0; // many ties
             let err = ((h >> 20) % 40) as u16 + (att * 30.0) as u16;
             samples.push(pack(&Sample {

@@ -5,30 +5,7 @@
 //! can be computed in any order, on any number of threads, and a killed run resumes
 //! with the same bytes.
 
-/// SplitMix64 finaliser: a well-mixed 64-bit hash of `x`.
-#[inline]
-pub fn mix64(mut x: u64) -> u64 {
-    x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    x ^ (x >> 31)
-}
-
-/// Hash of a seed and a list of integers.
-#[inline]
-pub fn hash(seed: u64, parts: &[u64]) -> u64 {
-    let mut h = mix64(seed);
-    for &p in parts {
-        h = mix64(h ^ p.wrapping_mul(0xD6E8_FEB8_6659_FD93));
-    }
-    h
-}
-
-/// A uniform draw in [0, 1) from a hash.
-#[inline]
-pub fn unit(h: u64) -> f64 {
-    (h >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-}
+pub use crate::seed::{hash, mix64, unit};
 
 /// A standard normal draw from two hashes (Box–Muller).
 #[inline]
