@@ -51,12 +51,6 @@ pub struct PoseNetConfig {
     /// gets a hundred centre votes instead of the dozen of its points.
     #[serde(default)]
     pub pixel_heads: bool,
-    /// A global feature per cloud (DenseFusion's): the per-point embeddings go through a
-    /// linear layer and are max-pooled over the cloud, and the result is appended to every
-    /// point's embedding before the heads, so that each point's keypoint offsets can
-    /// depend on the object's orientation as the whole crop shows it.
-    #[serde(default)]
-    pub global_feature: bool,
     /// A per-point head regressing each point's position in the object's model frame
     /// (metres; dense correspondences as CDPN / GDR-Net / Pix2Pose use): what a point is
     /// on the object follows from its local appearance and shape, while its keypoint
@@ -118,7 +112,6 @@ impl PoseNetConfig {
             crop: None,
             offset_skip: false,
             pixel_heads: false,
-            global_feature: false,
             coord_head: false,
         }
     }
@@ -159,7 +152,6 @@ impl PoseNetConfig {
             crop: None,
             offset_skip: false,
             pixel_heads: true,
-            global_feature: false,
             coord_head: false,
         }
     }
@@ -183,7 +175,6 @@ impl PoseNetConfig {
             crop: None,
             offset_skip: false,
             pixel_heads: false,
-            global_feature: false,
             coord_head: false,
         }
     }

@@ -407,7 +407,6 @@ pub struct PoseNet {
     ctr: Head,
     pix_seg: Option<PixHead>,
     pix_ctr: Option<PixHead>,
-    global: Option<Lin>,
     coord: Option<Head>,
     knn: usize,
     offset_skip: bool,
@@ -460,7 +459,7 @@ impl PoseNet {
         let fuse_enc = (0..4).map(|i| Fuse::new(rw[i], 2 * d[i], dev)).collect();
         let fuse_dec = (0..4).map(|j| Fuse::new(uw[j], dec_w[j], dev)).collect();
         let emb_w = uw[3] + dec_w[3];
-        let head_in = if cfg.global_feature { 3 * emb_w } else { emb_w };
+        let head_in = emb_w;
         PoseNet {
             fc0: Lin::new(in_dim, cfg.point_fc0, true, dev),
             stem: ConvBn::new(3, cfg.rgb_stem, 7, 2, 1, dev),
@@ -480,9 +479,6 @@ impl PoseNet {
             pix_ctr: cfg
                 .pixel_heads
                 .then(|| PixHead::new(uw[3], cfg.head_width / 2, 3, dev)),
-            global: cfg
-                .global_feature
-                .then(|| Lin::new(emb_w, 2 * emb_w, true, dev)),
             coord: cfg
                 .coord_head
                 .then(|| Head::new(head_in, cfg.head_width, 3, dev)),
@@ -558,19 +554,7 @@ impl PoseNet {
             .permute([0, 2, 3, 1])
             .reshape([b * h * w, c])
             .select(0, x.choose.clone());
-        let mut emb = Tensor::cat(vec![rgb_pts, p], 1);
-        if let Some(g) = &self.global {
-            let [rows, _] = emb.dims();
-            let n = rows / x.batch;
-            let f = g.forward(emb.clone());
-            let c = f.dims()[1];
-            let pooled = f
-                .reshape([x.batch, n, c])
-                .max_dim(1)
-                .expand([x.batch, n, c])
-                .reshape([rows, c]);
-            emb = Tensor::cat(vec![emb, pooled], 1);
-        }
+        let emb = Tensor::cat(vec![rgb_pts, p], 1);
         let mut kp = self.kp.forward(emb.clone());
         let mut ctr = self.ctr.forward(emb.clone());
         if self.offset_skip {
@@ -658,7 +642,7 @@ bn_fields!(ResBlock: mlp1, pos1, att1, pos2, att2, mlp2, shortcut);
 bn_fields!(Fuse: p2r_pre, p2r_fuse, r2p_pre, r2p_fuse);
 bn_fields!(Head: layers);
 bn_fields!(PixHead: layers);
-bn_fields!(PoseNet: fc0, stem, rgb_stages, psp, rgb_up, pt_enc, pt_dec, fuse_enc, fuse_dec, seg, kp, ctr, pix_seg, pix_ctr, global, coord);
+bn_fields!(PoseNet: fc0, stem, rgb_stages, psp, rgb_up, pt_enc, pt_dec, fuse_enc, fuse_dec, seg, kp, ctr, pix_seg, pix_ctr, coord);
 
 impl PoseNet {
     /// Sets the momentum of every batch norm: running = (1 − m)·running + m·batch. With
