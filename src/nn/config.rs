@@ -57,6 +57,13 @@ pub struct PoseNetConfig {
     /// offsets also need the object's rotation.
     #[serde(default)]
     pub coord_head: bool,
+    /// The second stage as a 2-D network on the organised crop: the AGP's channels as an
+    /// image (normalised RGB, position relative to the origin × 10, a depth-valid flag, and
+    /// attention for students) through the RGB encoder, PSP and a U-Net decoder back to
+    /// full resolution, the heads read at each point's pixel. No point branch, no kNN
+    /// index pyramids: a step costs a fraction of the fused network's.
+    #[serde(default)]
+    pub dense: bool,
 }
 
 /// The second stage's crop: side = `scale` × the object's projected diameter around its
@@ -72,6 +79,11 @@ pub struct CropConfig {
     pub jitter_scale: f64,
     /// Training: centre shifted by up to ± this × the projected diameter per axis.
     pub jitter_shift: f64,
+    /// The metric crop in 3-D: only depth within this × the diameter of the crop's
+    /// 3-D centre is kept (the table and wall behind the object drop out); 0 keeps the
+    /// whole window (models made before it).
+    #[serde(default)]
+    pub radius: f64,
 }
 
 impl Default for CropConfig {
@@ -81,6 +93,7 @@ impl Default for CropConfig {
             scale: 1.2,
             jitter_scale: 0.25,
             jitter_shift: 0.25,
+            radius: 1.0,
         }
     }
 }
@@ -113,6 +126,7 @@ impl PoseNetConfig {
             offset_skip: false,
             pixel_heads: false,
             coord_head: false,
+            dense: false,
         }
     }
 
@@ -127,7 +141,26 @@ impl PoseNetConfig {
             offset_skip: true,
             pixel_heads: false,
             coord_head: true,
+            dense: false,
             ..Self::localiser()
+        }
+    }
+
+    /// The second stage as a 2-D network on the organised crop (`dense`): 64×64 crops,
+    /// RGB encoder 32/64/128 + PSP 128 (2, 2, 2 basic blocks), U-Net decoder 128/64/64/64.
+    pub fn dense() -> Self {
+        PoseNetConfig {
+            preset: "dense".into(),
+            crop: Some(CropConfig {
+                size: 64,
+                ..CropConfig::default()
+            }),
+            rgb_stem: 32,
+            rgb_widths: [32, 64, 128, 128],
+            rgb_blocks: [2, 2, 2],
+            rgb_up_widths: [128, 64, 64, 64],
+            dense: true,
+            ..Self::cpu()
         }
     }
 
@@ -153,6 +186,7 @@ impl PoseNetConfig {
             offset_skip: false,
             pixel_heads: true,
             coord_head: false,
+            dense: false,
         }
     }
 
@@ -176,6 +210,7 @@ impl PoseNetConfig {
             offset_skip: false,
             pixel_heads: false,
             coord_head: false,
+            dense: false,
         }
     }
 
@@ -200,6 +235,7 @@ impl PoseNetConfig {
             "cpu" => Some(Self::cpu()),
             "tiny" => Some(Self::tiny()),
             "localiser" => Some(Self::localiser()),
+            "dense" => Some(Self::dense()),
             "tiny-crop" => Some(Self::tiny_crop()),
             _ => None,
         }

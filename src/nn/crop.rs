@@ -148,6 +148,31 @@ pub fn crop(view: &View, k: &Intrinsics, labels: &[u8], w: &Window, net: usize) 
     }
 }
 
+impl Crop {
+    /// Keeps only the depth within `radius` (m) of `centre` (m, camera frame): pixels
+    /// farther away lose their depth, so that no point is drawn there.
+    pub fn keep_ball(&mut self, centre: [f64; 3], radius: f64) {
+        if radius <= 0.0 {
+            return;
+        }
+        let c = nalgebra::Vector3::from(centre);
+        let size = self.view.depth.size();
+        let scale = self.view.depth.depth_scale;
+        for v in 0..size.height {
+            for u in 0..size.width {
+                let raw = self.view.depth.raw.get(u, v);
+                if raw == 0 {
+                    continue;
+                }
+                let z = f64::from(raw) * scale / 1000.0;
+                if (self.k.back_project(u as f64, v as f64, z).coords - c).norm() > radius {
+                    self.view.depth.raw.set(u, v, 0);
+                }
+            }
+        }
+    }
+}
+
 /// The footprint in source pixels of network pixel `p` (of `net`) along one axis.
 fn footprint(p: usize, net: usize, start: i64, side: usize, scale: f64) -> (f64, f64) {
     let a = (start as f64 + p as f64 * side as f64 / net as f64) * scale;
@@ -238,6 +263,47 @@ mod tests {
 
     fn k() -> Intrinsics {
         Intrinsics::new(500.0, 500.0, 320.0, 240.0)
+    }
+
+    #[test]
+    fn the_ball_keeps_only_depth_near_the_centre() {
+        // a wall at 1 m: the pixels within 0.1 m of (0, 0, 1) are a disc of radius
+        // 0.1 m × fx / z = 50 px about the principal point
+        let size = ImageSize::new(640, 480);
+        let mut raw = Image::<u16, 1>::new(size);
+        for v in 0..480 {
+            for u in 0..640 {
+                raw.set(u, v, 1000);
+            }
+        }
+        let view = View {
+            depth: DepthMap::new(raw, 1.0),
+            image: RgbImage::filled(size, 100),
+            attention: None,
+        };
+        let w = Window {
+            u0: 220,
+            v0: 140,
+            side: 200,
+        };
+        let mut c = crop(&view, &k(), &[], &w, 16);
+        c.keep_ball([0.0, 0.0, 1.0], 0.1);
+        let kept = c.view.depth.raw.data().iter().filter(|&&d| d > 0).count();
+        let disc = std::f64::consts::PI * 50.0 * 50.0;
+        assert!(
+            (kept as f64 - disc).abs() < 0.01 * disc,
+            "{kept} vs {disc:.0}"
+        );
+        // the crop's centre keeps its depth, its corner does not
+        assert_eq!(c.view.depth.mm(100, 100), Some(1000.0));
+        assert_eq!(c.view.depth.mm(0, 0), None);
+        // radius 0: the whole window
+        let mut all = crop(&view, &k(), &[], &w, 16);
+        all.keep_ball([0.0, 0.0, 1.0], 0.0);
+        assert_eq!(
+            all.view.depth.raw.data().iter().filter(|&&d| d > 0).count(),
+            200 * 200
+        );
     }
 
     #[test]

@@ -409,7 +409,8 @@ pub fn build_sample(
         choose.push((pv * net.width + pu) as u32);
         point_labels.push(labels.get(i).copied().unwrap_or(0));
     }
-    let grids: Vec<PixelGrid> = [1, 2, 4, 8]
+    let strides: &[usize] = if cfg.dense { &[1] } else { &[1, 2, 4, 8] };
+    let grids: Vec<PixelGrid> = strides
         .iter()
         .map(|&s| pixel_grid(&view.depth, k, net, s, origin))
         .collect();
@@ -425,18 +426,55 @@ pub fn build_sample(
     } else {
         (Vec::new(), Vec::new(), Vec::new())
     };
-    let g = |s: usize| &grids[s.trailing_zeros() as usize];
-    let pyramid = Pyramid::build(
-        &xyz,
-        cfg.level_sizes(),
-        cfg.knn,
-        ENCODER_STRIDES.map(g),
-        DECODER_STRIDES.map(g),
-    );
-    let mut image = vec![0f32; 3 * net.area()];
+    let pyramid = if cfg.dense {
+        Pyramid::empty(cfg.level_sizes(), cfg.knn)
+    } else {
+        let g = |s: usize| &grids[s.trailing_zeros() as usize];
+        Pyramid::build(
+            &xyz,
+            cfg.level_sizes(),
+            cfg.knn,
+            ENCODER_STRIDES.map(g),
+            DECODER_STRIDES.map(g),
+        )
+    };
+    let a = net.area();
+    let channels = if !cfg.dense {
+        3
+    } else if with_attention {
+        8
+    } else {
+        7
+    };
+    let mut image = vec![0f32; channels * a];
     for (j, px) in view.image.data().chunks_exact(3).enumerate() {
         for c in 0..3 {
-            image[c * net.area() + j] = (f32::from(px[c]) / 255.0 - MEAN[c]) / STD[c];
+            image[c * a + j] = (f32::from(px[c]) / 255.0 - MEAN[c]) / STD[c];
+        }
+    }
+    if cfg.dense {
+        // the organised AGP: position (× 10, so that a crop spans about ±1), depth valid,
+        // attention
+        let idx = grid_pixels(full, net, 1);
+        for (j, &i) in idx.iter().enumerate() {
+            if view.depth.raw.data()[i] == 0 {
+                continue;
+            }
+            for c in 0..3 {
+                image[(3 + c) * a + j] = 10.0 * grids[0].xyz[j][c];
+            }
+            image[6 * a + j] = 1.0;
+        }
+        if with_attention {
+            if let Some(m) = &view.attention {
+                let (mw, mh) = (m.width(), m.height());
+                for py in 0..net.height {
+                    for px in 0..net.width {
+                        image[7 * a + py * net.width + px] =
+                            m.get(px * mw / net.width, py * mh / net.height);
+                    }
+                }
+            }
         }
     }
     Sample {
@@ -568,6 +606,43 @@ pub fn batch(samples: &[&Sample], dev: &Device) -> NetInput {
     };
     let grid_len =
         |stride: usize| stride_size(size.width, stride) * stride_size(size.height, stride);
+    let channels = s0.image.len() / size.area();
+    let choose = offset(&|s| &s.choose, size.area());
+    if s0.pyramid.is_empty() {
+        // the dense network: each level's points (prefixes of the cloud) at their pixel of
+        // the stride-4 and stride-8 maps, for the distillation features
+        let level_px = (0..4)
+            .map(|l| {
+                let st = ENCODER_STRIDES[l];
+                let (w, h) = (stride_size(size.width, st), stride_size(size.height, st));
+                let mut v = Vec::with_capacity(b * sizes[l + 1]);
+                for (bi, s) in samples.iter().enumerate() {
+                    v.extend(s.choose[..sizes[l + 1]].iter().map(|&c| {
+                        let (u, r) = (c as usize % size.width, c as usize / size.width);
+                        (bi * w * h + (r / st).min(h - 1) * w + (u / st).min(w - 1)) as i64
+                    }));
+                }
+                ints(v, dev)
+            })
+            .collect();
+        return NetInput {
+            rgb: Tensor::from_data(
+                TensorData::new(image, [b, channels, size.height, size.width]),
+                dev,
+            ),
+            feats: Tensor::from_data(TensorData::new(feats, [b * sizes[0], in_dim]), dev),
+            relpos: Vec::new(),
+            neigh: Vec::new(),
+            sub: Vec::new(),
+            interp: Vec::new(),
+            enc_r2p: level_px,
+            enc_p2r: Vec::new(),
+            dec_r2p: Vec::new(),
+            dec_p2r: Vec::new(),
+            choose,
+            batch: b,
+        };
+    }
     let mut relpos_t = Vec::new();
     let mut neigh = Vec::new();
     let mut sub = Vec::new();
@@ -602,7 +677,10 @@ pub fn batch(samples: &[&Sample], dev: &Device) -> NetInput {
         dec_p2r.push(offset(&|s| &s.pyramid.dec_p2r[i], sizes[3 - i]));
     }
     NetInput {
-        rgb: Tensor::from_data(TensorData::new(image, [b, 3, size.height, size.width]), dev),
+        rgb: Tensor::from_data(
+            TensorData::new(image, [b, channels, size.height, size.width]),
+            dev,
+        ),
         feats: Tensor::from_data(TensorData::new(feats, [b * sizes[0], in_dim]), dev),
         relpos: relpos_t,
         neigh,
@@ -612,7 +690,7 @@ pub fn batch(samples: &[&Sample], dev: &Device) -> NetInput {
         enc_p2r,
         dec_r2p,
         dec_p2r,
-        choose: offset(&|s| &s.choose, size.area()),
+        choose,
         batch: b,
     }
 }

@@ -415,7 +415,8 @@ impl Predictor {
             let Some(w) = super::crop::Window::around(k, d.centre, diam, cc.scale) else {
                 continue;
             };
-            let c = super::crop::crop(view, k, &[], &w, cc.size);
+            let mut c = super::crop::crop(view, k, &[], &w, cc.size);
+            c.keep_ball(d.centre, cc.radius * diam);
             let Some(pixels) = data::choose_pixels(&c.view.depth, None, cfg.points, rng) else {
                 continue;
             };
@@ -576,7 +577,8 @@ impl Predictor {
             let Some(w) = super::crop::Window::around(&k, d.centre, diam, cc.scale) else {
                 continue;
             };
-            let cr = super::crop::crop(&view, &k, &labels, &w, cc.size);
+            let mut cr = super::crop::crop(&view, &k, &labels, &w, cc.size);
+            cr.keep_ball(d.centre, cc.radius * diam);
             let Some(px) = data::choose_pixels(&cr.view.depth, None, self.points, &mut rng) else {
                 continue;
             };

@@ -132,6 +132,12 @@ impl Psp {
     }
 }
 
+/// `[B, C, H, W]` → `[B·H·W, C]` (row-major pixels of each sample).
+fn rows(x: Tensor<4>) -> Tensor<2> {
+    let [b, c, h, w] = x.dims();
+    x.permute([0, 2, 3, 1]).reshape([b * h * w, c])
+}
+
 fn resize(x: Tensor<4>, size: [usize; 2]) -> Tensor<4> {
     let [_, _, h, w] = x.dims();
     if [h, w] == size {
@@ -410,6 +416,7 @@ pub struct PoseNet {
     coord: Option<Head>,
     knn: usize,
     offset_skip: bool,
+    dense: bool,
 }
 
 impl PoseNet {
@@ -435,34 +442,49 @@ impl PoseNet {
             blocks(rw[0], rw[1], cfg.rgb_blocks[1], 2, 1),
             blocks(rw[1], rw[2], cfg.rgb_blocks[2], 1, 2),
         ];
+        // the dense network's image channels (RGB, position, valid, attention) and its
+        // decoder's U-Net skips (stride 8, 4, 2, 1)
+        let img_c = if !cfg.dense {
+            3
+        } else if in_dim >= 10 {
+            8
+        } else {
+            7
+        };
+        let skip_c = if cfg.dense {
+            [rw[2], rw[0], cfg.rgb_stem, img_c]
+        } else {
+            [0; 4]
+        };
         let mut rgb_up = Vec::new();
         let mut prev = rw[3];
-        for &w in &uw {
-            rgb_up.push(ConvBn::new(prev, w, 3, 1, 1, dev));
+        for (&w, sc) in uw.iter().zip(skip_c) {
+            rgb_up.push(ConvBn::new(prev + sc, w, 3, 1, 1, dev));
             prev = w;
         }
-        let mut pt_enc = Vec::new();
-        let mut cin = cfg.point_fc0;
-        for &di in &d {
-            pt_enc.push(ResBlock::new(cin, di, dev));
-            cin = 2 * di;
-        }
+        // the point branch and the fusion (none in the dense network)
+        let (mut pt_enc, mut pt_dec, mut fuse_enc, mut fuse_dec) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         // decoder: target levels 3, 2, 1, 0 with skips of widths 2d2, 2d1, 2d0, 2d0
-        let skip_w = [2 * d[2], 2 * d[1], 2 * d[0], 2 * d[0]];
-        let dec_w = skip_w;
-        let mut pt_dec = Vec::new();
-        let mut prev_p = 2 * d[3];
-        for j in 0..4 {
-            pt_dec.push(Lin::new(skip_w[j] + prev_p, dec_w[j], true, dev));
-            prev_p = dec_w[j];
+        let dec_w = [2 * d[2], 2 * d[1], 2 * d[0], 2 * d[0]];
+        if !cfg.dense {
+            let mut cin = cfg.point_fc0;
+            for &di in &d {
+                pt_enc.push(ResBlock::new(cin, di, dev));
+                cin = 2 * di;
+            }
+            let mut prev_p = 2 * d[3];
+            for &w in &dec_w {
+                pt_dec.push(Lin::new(w + prev_p, w, true, dev));
+                prev_p = w;
+            }
+            fuse_enc = (0..4).map(|i| Fuse::new(rw[i], 2 * d[i], dev)).collect();
+            fuse_dec = (0..4).map(|j| Fuse::new(uw[j], dec_w[j], dev)).collect();
         }
-        let fuse_enc = (0..4).map(|i| Fuse::new(rw[i], 2 * d[i], dev)).collect();
-        let fuse_dec = (0..4).map(|j| Fuse::new(uw[j], dec_w[j], dev)).collect();
-        let emb_w = uw[3] + dec_w[3];
-        let head_in = emb_w;
+        let head_in = if cfg.dense { uw[3] } else { uw[3] + dec_w[3] };
         PoseNet {
             fc0: Lin::new(in_dim, cfg.point_fc0, true, dev),
-            stem: ConvBn::new(3, cfg.rgb_stem, 7, 2, 1, dev),
+            stem: ConvBn::new(img_c, cfg.rgb_stem, 7, 2, 1, dev),
             rgb_stages,
             psp: Psp::new(rw[2], rw[3], dev),
             rgb_up,
@@ -484,6 +506,7 @@ impl PoseNet {
                 .then(|| Head::new(head_in, cfg.head_width, 3, dev)),
             knn: cfg.knn,
             offset_skip: cfg.offset_skip,
+            dense: cfg.dense,
         }
     }
 
@@ -512,8 +535,9 @@ impl PoseNet {
         y
     }
 
-    /// Runs the network.
-    pub fn forward(&self, x: &NetInput) -> NetOutput {
+    /// The fused trunk (FFB6D): RGB and point branches with bidirectional fusion; returns
+    /// the per-point embedding, the last RGB decoder map and the distillation features.
+    fn fused_trunk(&self, x: &NetInput) -> (Tensor<2>, Tensor<4>, Vec<Tensor<2>>) {
         let k = self.knn;
         let [_, _, hh, ww] = x.rgb.dims();
         let mut rgb = x.rgb.clone();
@@ -545,16 +569,58 @@ impl PoseNet {
             rgb = r;
             p = q;
         }
+        let rgb_pts = rows(rgb.clone()).select(0, x.choose.clone());
+        (Tensor::cat(vec![rgb_pts, p], 1), rgb, features)
+    }
+
+    /// The dense trunk: the organised crop through the RGB encoder, PSP and a U-Net
+    /// decoder; the embedding of each point is the last map at its pixel, the
+    /// distillation features the encoder maps at each level's points.
+    fn dense_trunk(&self, x: &NetInput) -> (Tensor<2>, Tensor<4>, Vec<Tensor<2>>) {
+        let [_, _, hh, ww] = x.rgb.dims();
+        let x0 = x.rgb.clone();
+        let s2 = relu(self.stem.forward(x0.clone()));
+        let mut y = max_pool2d(
+            s2.clone(),
+            MaxPoolOptions::new([3, 3])
+                .with_stride([2, 2])
+                .with_padding([1, 1]),
+        );
+        let mut maps = Vec::with_capacity(4);
+        for stage in &self.rgb_stages {
+            for b in stage {
+                y = b.forward(y);
+            }
+            maps.push(y.clone());
+        }
+        y = self.psp.forward(y);
+        maps.push(y.clone());
+        let features = maps
+            .iter()
+            .zip(&x.enc_r2p)
+            .map(|(m, idx)| rows(m.clone()).select(0, idx.clone()))
+            .collect();
+        let skips = [maps[2].clone(), maps[0].clone(), s2, x0];
+        for (j, (&stride, sk)) in DECODER_STRIDES.iter().zip(skips).enumerate() {
+            let size = [stride_size(hh, stride), stride_size(ww, stride)];
+            let up = Tensor::cat(vec![resize(y, size), resize(sk, size)], 1);
+            y = relu(self.rgb_up[j].forward(up));
+        }
+        let emb = rows(y.clone()).select(0, x.choose.clone());
+        (emb, y, features)
+    }
+
+    /// Runs the network.
+    pub fn forward(&self, x: &NetInput) -> NetOutput {
+        let (emb, rgb, features) = if self.dense {
+            self.dense_trunk(x)
+        } else {
+            self.fused_trunk(x)
+        };
         let pixels = match (&self.pix_seg, &self.pix_ctr) {
-            (Some(s), Some(c)) => Some((s.forward(rgb.clone()), c.forward(rgb.clone()))),
+            (Some(s), Some(c)) => Some((s.forward(rgb.clone()), c.forward(rgb))),
             _ => None,
         };
-        let [b, c, h, w] = rgb.dims();
-        let rgb_pts = rgb
-            .permute([0, 2, 3, 1])
-            .reshape([b * h * w, c])
-            .select(0, x.choose.clone());
-        let emb = Tensor::cat(vec![rgb_pts, p], 1);
         let mut kp = self.kp.forward(emb.clone());
         let mut ctr = self.ctr.forward(emb.clone());
         if self.offset_skip {
@@ -590,6 +656,21 @@ impl PoseNet {
             // a fresh leaf (the concatenation itself is not one on an autodiff device)
             let wide = Tensor::<2>::from_data(Tensor::cat(vec![w, extra], 0).into_data(), &dev);
             self.fc0.fc.weight = Param::from_tensor(wide);
+            if self.dense {
+                // the attention image channel of the dense network
+                let w = self.stem.conv.weight.val();
+                let [co, ci, kh, kw] = w.dims();
+                let extra = Tensor::<4>::zeros([co, in_dim - din, kh, kw], &dev);
+                let wide = Tensor::<4>::from_data(Tensor::cat(vec![w, extra], 1).into_data(), &dev);
+                self.stem.conv.weight = Param::from_tensor(wide);
+                // the decoder's last skip is the image itself
+                let w = self.rgb_up[3].conv.weight.val();
+                let [co, ci2, kh, kw] = w.dims();
+                let extra = Tensor::<4>::zeros([co, in_dim - din, kh, kw], &dev);
+                let wide = Tensor::<4>::from_data(Tensor::cat(vec![w, extra], 1).into_data(), &dev);
+                self.rgb_up[3].conv.weight = Param::from_tensor(wide);
+                let _ = (ci, ci2);
+            }
         }
         self
     }

@@ -160,6 +160,25 @@ impl Pyramid {
         }
     }
 
+    /// No indices (the dense network needs none).
+    pub fn empty(sizes: [usize; 5], k: usize) -> Pyramid {
+        Pyramid {
+            sizes,
+            k,
+            neigh: Vec::new(),
+            interp: Vec::new(),
+            enc_r2p: Vec::new(),
+            enc_p2r: Vec::new(),
+            dec_r2p: Vec::new(),
+            dec_p2r: Vec::new(),
+        }
+    }
+
+    /// Whether it holds no indices ([`Pyramid::empty`]).
+    pub fn is_empty(&self) -> bool {
+        self.neigh.is_empty()
+    }
+
     /// `sub[l]`: the neighbour rows of the level-`l+1` points among level `l` (the first
     /// `N_{l+1}` rows of `neigh[l]`), over which the encoder max-pools to sub-sample.
     pub fn sub(&self, l: usize) -> &[u32] {

@@ -468,6 +468,63 @@ fn a_widened_teacher_trains_as_a_student_and_starts_equal() {
     let _ = opt.step(1e-3, student, g);
 }
 
+/// The dense network (`dense`): the organised crop as a 7-channel image (8 with
+/// attention), per-point outputs read at each point's pixel, distillation features of
+/// every level's points, no index pyramid; a widened teacher computes what it did.
+#[test]
+fn the_dense_network_reads_points_at_their_pixels_and_widens_exactly() {
+    let cfg = PoseNetConfig {
+        dense: true,
+        coord_head: true,
+        ..PoseNetConfig::tiny()
+    };
+    let (view, fr, k) = frame();
+    let mut rng = data::rng_for(0, 0, 0);
+    let px = data::choose_pixels(&view.depth, None, cfg.points, &mut rng).unwrap();
+    let s9 = data::build_sample(&cfg, &view, &k, &px, &fr.labels, false, [0.0; 3]);
+    let s10 = data::build_sample(&cfg, &view, &k, &px, &fr.labels, true, [0.0; 3]);
+    assert!(s9.pyramid.is_empty());
+    let area = s9.size.area();
+    assert_eq!(s9.image.len(), 7 * area);
+    assert_eq!(s10.image.len(), 8 * area);
+    // channel 6 flags depth, channels 3–5 hold the position × 10 where it is set
+    let valid = (0..area).filter(|&j| s9.image[6 * area + j] == 1.0).count();
+    assert!(valid > 0 && valid <= area);
+    let dev = Device::flex();
+    dev.seed(3);
+    let teacher = PoseNet::new(&cfg, 9, 3, &dev);
+    let out = teacher.forward(&data::batch(&[&s9, &s9], &dev));
+    let sizes = cfg.level_sizes();
+    assert_eq!(out.kp.dims(), [2 * cfg.points, 24]);
+    assert_eq!(
+        out.coord.as_ref().map(|c| c.dims()),
+        Some([2 * cfg.points, 3])
+    );
+    for (l, f) in out.features.iter().enumerate() {
+        assert_eq!(f.dims()[0], 2 * sizes[l + 1], "level {}", l + 1);
+    }
+    // both samples are the same frame: the same outputs
+    let kp: Vec<f32> = out.kp.into_data().convert::<f32>().try_into_vec().unwrap();
+    let half = kp.len() / 2;
+    assert!(kp[..half]
+        .iter()
+        .zip(&kp[half..])
+        .all(|(a, b)| (a - b).abs() < 1e-5));
+    let want = teacher.forward(&data::batch(&[&s9], &dev)).kp;
+    let student = teacher.widen_input(10);
+    let got = student.forward(&data::batch(&[&s10], &dev)).kp;
+    let (a, b): (Vec<f32>, Vec<f32>) = (
+        want.into_data().convert::<f32>().try_into_vec().unwrap(),
+        got.into_data().convert::<f32>().try_into_vec().unwrap(),
+    );
+    let diff = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0f32, f32::max);
+    assert!(diff < 1e-5, "widened dense network differs by {diff}");
+}
+
 #[test]
 fn preset_parameter_counts() {
     let dev = Device::flex();
