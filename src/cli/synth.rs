@@ -27,7 +27,7 @@ pub struct Args {
     #[arg(long, default_value = "cat,glue,ballvalve,globevalve")]
     objects: String,
     /// Frames per object per split.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
     frames: u32,
     /// Splits to write (train: plain backgrounds, test: cluttered).
     #[arg(long, default_value = "train,test")]

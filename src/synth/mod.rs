@@ -685,6 +685,11 @@ pub fn run(cfg: &SynthConfig, progress: &dyn Progress) -> Result<SynthReport> {
             cfg.size
         )));
     }
+    if cfg.frames == 0 {
+        return Err(Error::Usage(
+            "frames per object: expected at least 1, got 0".into(),
+        ));
+    }
     let assets = assets(cfg)?;
     // one protocol per dataset: resuming with the other one would mix the two looks
     let protocol_path = cfg.out.join("scene_protocol.json");

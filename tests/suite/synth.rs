@@ -447,6 +447,12 @@ fn bad_synth_arguments_exit_2() {
     let r = crate::util::ra6d(&["synth", "--out", s(&out), "--size", "64"]);
     r.expect_code(2);
     assert!(!out.join("train").exists());
+    // no frames: refused before anything is written (it used to fail halfway, exit 0,
+    // and leave models/ behind)
+    let r = crate::util::ra6d(&["synth", "--out", s(&out), "--frames", "0"]);
+    r.expect_code(2);
+    assert!(r.stderr.contains("--frames"), "{}", r.stderr);
+    assert!(!out.exists(), "synth --frames 0 wrote {}", out.display());
 }
 
 #[test]
