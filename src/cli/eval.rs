@@ -75,7 +75,11 @@ fn fraction(s: &str) -> Result<f64, String> {
 enum Format {
     Table,
     Csv,
+    /// One JSON document: the summary object for one predictions file, an array of them
+    /// for several.
     Json,
+    /// One summary object per line (JSON Lines).
+    Jsonl,
     Markdown,
 }
 
@@ -238,7 +242,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
 
     let summaries: Vec<&EvalSummary> = scores.iter().map(|s| &s.summary).collect();
     let text = match args.format {
-        Format::Json => summaries
+        Format::Json if summaries.len() == 1 => serde_json::to_string(summaries[0])? + "\n",
+        Format::Json => serde_json::to_string(&summaries)? + "\n",
+        Format::Jsonl => summaries
             .iter()
             .map(|s| serde_json::to_string(s).map(|j| j + "\n"))
             .collect::<Result<String, _>>()?,

@@ -69,9 +69,10 @@ fn shipped_sample_data_validates_and_scores() {
         "json",
     ]);
     e.expect_code(0);
-    assert_eq!(e.stdout.lines().count(), 2);
-    for line in e.stdout.lines() {
-        let j: serde_json::Value = serde_json::from_str(line).unwrap();
+    let doc: serde_json::Value = serde_json::from_str(&e.stdout).unwrap();
+    let all = doc.as_array().unwrap();
+    assert_eq!(all.len(), 2);
+    for j in all {
         assert_eq!(j["schema_version"], 1);
         assert_eq!(j["objects"].as_array().unwrap().len(), 4);
     }

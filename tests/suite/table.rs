@@ -9,6 +9,19 @@ fn comparison_from_eval_json_via_stdin() {
     let t = crate::util::sample_copy();
     let e = ra6d(&["eval", "--dataset", s(t.path()), "--format", "json"]);
     e.expect_code(0);
+    // several predictions files: one JSON document, an array (it used to be one object
+    // per line, which a JSON parser rejects); `--format jsonl` gives the lines
+    let doc: serde_json::Value = serde_json::from_str(&e.stdout).expect("one JSON document");
+    assert_eq!(doc.as_array().map(Vec::len), Some(2), "{}", e.stdout);
+    let l = ra6d(&["eval", "--dataset", s(t.path()), "--format", "jsonl"]);
+    l.expect_code(0);
+    let lines: Vec<serde_json::Value> = l
+        .stdout
+        .lines()
+        .map(|x| serde_json::from_str(x).expect("a JSON object per line"))
+        .collect();
+    assert_eq!(lines.len(), 2);
+    assert_eq!(&lines[0], &doc[0]);
     let mut child = Command::new(env!("CARGO_BIN_EXE_ra6d"))
         .args(["table", "--kind", "comparison", "--format", "markdown"])
         .stdin(Stdio::piped())
