@@ -51,7 +51,7 @@ pub struct Cloud {
 /// less than [`NORMAL_MAX_JUMP_MM`] give a least-squares depth gradient (z_u, z_v); the
 /// normal of the back-projected surface is then
 /// n ∝ (fx·z_u, fy·z_v, −(z + (u − cx)·z_u + (v − cy)·z_v)), facing the camera; a 3×3
-/// median per channel follows, and a 5 px border is zero.
+/// median per channel follows, renormalised to unit length, and a 5 px border is zero.
 pub fn normals(depth: &DepthMap, k: &Intrinsics) -> Vec<[f32; 3]> {
     let all: Vec<usize> = (0..depth.size().area()).collect();
     normals_at(depth, k, &all)
@@ -147,11 +147,19 @@ pub fn normals_at(depth: &DepthMap, k: &Intrinsics, pixels: &[usize]) -> Vec<[f3
                     j += 1;
                 }
             }
-            [0, 1, 2].map(|c| {
+            let m = [0, 1, 2].map(|c| {
                 let mut ch = win.map(|n| n[c]);
                 ch.sort_by(f32::total_cmp);
                 ch[4]
-            })
+            });
+            // the per-channel median is not unit length: renormalise (zero if it
+            // cancels out)
+            let norm = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
+            if norm > 1e-6 {
+                m.map(|c| c / norm)
+            } else {
+                [0.0; 3]
+            }
         })
         .collect()
 }
@@ -335,6 +343,34 @@ mod tests {
             );
             assert_eq!(n[0], [0.0; 3]); // border
         }
+    }
+
+    #[test]
+    fn normals_are_unit_length_or_zero_on_a_bumpy_surface() {
+        // a surface with bumps and steps: the per-channel medians of differing normals
+        // are shorter than 1 (Open3D read |n| of 0.82–1.05 before the renormalisation)
+        let size = ImageSize::new(160, 120);
+        let k = Intrinsics::new(150.0, 150.0, 79.5, 59.5);
+        let mut raw = crate::image::Image::<u16, 1>::new(size);
+        for v in 0..120 {
+            for u in 0..160 {
+                let z = 700.0
+                    + 25.0 * ((u as f64) / 4.0).sin() * ((v as f64) / 5.0).cos()
+                    + if u > 80 { 15.0 } else { 0.0 };
+                raw.set(u, v, z.round() as u16);
+            }
+        }
+        let d = DepthMap::new(raw, 1.0);
+        let n = normals(&d, &k);
+        let mut set = 0;
+        for m in &n {
+            let len = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
+            if *m != [0.0; 3] {
+                set += 1;
+                assert!((len - 1.0).abs() < 1e-5, "|n| = {len}");
+            }
+        }
+        assert!(set > 10_000, "{set} normals");
     }
 
     #[test]
