@@ -26,8 +26,9 @@ where
         _ => std::path::PathBuf::from("."),
     };
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    sweep_stale_once(&dir);
     let tmp = tempfile::Builder::new()
-        .prefix(".ra6d-tmp-")
+        .prefix(&format!("{TMP_PREFIX}{}-", std::process::id()))
         .tempfile_in(&dir)
         .map_err(|e| Error::io(&dir, e))?;
     {
@@ -45,6 +46,71 @@ where
     }
     tmp.persist(path).map_err(|e| Error::io(path, e.error))?;
     Ok(())
+}
+
+/// Prefix of [`write_atomic`]'s temporary files; the writer's process id follows.
+pub const TMP_PREFIX: &str = ".ra6d-tmp-";
+
+/// Whether process `pid` is running (Linux: `/proc`; elsewhere assumed running).
+fn process_alive(pid: u32) -> bool {
+    if cfg!(target_os = "linux") {
+        Path::new("/proc").join(pid.to_string()).exists()
+    } else {
+        true
+    }
+}
+
+/// Removes the temporary files that killed runs left in `dir`, once per directory and
+/// process: those of a process that no longer runs, and — on systems where that cannot
+/// be checked, or for names without a process id (older ra6d) — those more than a day
+/// old. A concurrent run's files (another shard writing the same folder) stay.
+fn sweep_stale_once(dir: &Path) {
+    use std::collections::HashSet;
+    use std::sync::{Mutex, OnceLock};
+    static SWEPT: OnceLock<Mutex<HashSet<std::path::PathBuf>>> = OnceLock::new();
+    let first = SWEPT
+        .get_or_init(|| Mutex::new(HashSet::new()))
+        .lock()
+        .map(|mut s| s.insert(dir.to_path_buf()))
+        .unwrap_or(false);
+    if first {
+        sweep_stale(dir);
+    }
+}
+
+/// See [`sweep_stale_once`]; returns how many files were removed.
+pub fn sweep_stale(dir: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let me = std::process::id();
+    let day = std::time::Duration::from_secs(24 * 3600);
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(rest) = name.to_str().and_then(|n| n.strip_prefix(TMP_PREFIX)) else {
+            continue;
+        };
+        let old = || {
+            e.metadata()
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .is_some_and(|age| age > day)
+        };
+        let stale = match rest
+            .split_once('-')
+            .and_then(|(p, _)| p.parse::<u32>().ok())
+        {
+            Some(pid) if pid == me => false,
+            Some(pid) if cfg!(target_os = "linux") => !process_alive(pid),
+            _ => old(),
+        };
+        if stale && std::fs::remove_file(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
 }
 
 /// Writes `bytes` to `path` atomically (see [`write_atomic`]).

@@ -126,6 +126,20 @@ fn dehaze_correlate_agp_pipeline() {
     let a = ra6d::agp::from_ply(&ra6d::io::ply::read_ply(&agp).unwrap(), &agp).unwrap();
     let c = ra6d::agp::from_ply(&ra6d::io::ply::read_ply(&clean).unwrap(), &clean).unwrap();
     assert_eq!(a.points.len(), 500);
+    // the PLY says nx ny nz: unit normals, or zero where none was estimated (the 3×3
+    // median used to leave |n| between 0.82 and 1.05)
+    for p in a.points.iter().chain(&c.points) {
+        let n = p.normal;
+        let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        assert!(
+            n == [0.0; 3] || (len - 1.0).abs() < 1e-5,
+            "|n| = {len} at ({}, {})",
+            p.u,
+            p.v
+        );
+    }
+    let with_normal = a.points.iter().filter(|p| p.normal != [0.0; 3]).count();
+    assert!(with_normal > 0, "{with_normal} of 500 points with a normal");
     assert!(
         a.points.iter().all(|p| p.attention.is_some())
             && c.points.iter().all(|p| p.attention.is_none())
@@ -470,4 +484,54 @@ fn train_dehaze_learns_from_several_datasets_and_their_optical_depth() {
         ],
         &["--split"],
     );
+}
+
+/// A resumed (or any later) run removes the temporary files a killed run left beside its
+/// outputs, and leaves those of a run still going (another shard on the same folder).
+#[test]
+fn a_later_run_removes_the_temporary_files_of_a_killed_one() {
+    let t = small_dataset();
+    let d = t.path();
+    let dir = d.join("test/000006/aerosol/restored");
+    std::fs::create_dir_all(&dir).unwrap();
+    // a process id above every running one (Linux's pid_max is at most 2²²)
+    let dead = dir.join(".ra6d-tmp-4194304-a1b2c3");
+    // no process id (ra6d before it was in the name): removed once a day old
+    let legacy_old = dir.join(".ra6d-tmp-Ab12Cd");
+    let legacy_new = dir.join(".ra6d-tmp-Zz99Yy");
+    // a live process (this test): kept
+    let live = dir.join(format!(".ra6d-tmp-{}-x9y8z7", std::process::id()));
+    for f in [&dead, &legacy_old, &legacy_new, &live] {
+        std::fs::write(f, b"partial").unwrap();
+    }
+    let two_days = std::time::SystemTime::now() - std::time::Duration::from_secs(2 * 86_400);
+    std::fs::File::options()
+        .write(true)
+        .open(&legacy_old)
+        .unwrap()
+        .set_modified(two_days)
+        .unwrap();
+    ra6d(&[
+        "-q",
+        "dehaze",
+        "--dataset",
+        s(d),
+        "--method",
+        "dcp",
+        "--force",
+    ])
+    .expect_code(0);
+    if cfg!(target_os = "linux") {
+        assert!(!dead.exists(), "the killed run's file is still there");
+    }
+    assert!(!legacy_old.exists());
+    assert!(legacy_new.exists() && live.exists());
+    // and the run's own outputs have no temporary files left
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(".ra6d-tmp-"))
+        .collect();
+    assert_eq!(left.len(), 2, "{left:?}");
 }
