@@ -878,7 +878,11 @@ pub fn train(
 /// Reads a model directory (`config.json`, `model.safetensors`) onto `dev`.
 fn load_net(dir: &std::path::Path, dev: &Device) -> crate::Result<(ModelInfo, DehazeNet)> {
     use burn::store::{ModuleSnapshot, SafetensorsStore};
-    let info: ModelInfo = crate::dataset::bop::read_json(&dir.join("config.json"))?;
+    let config = dir.join("config.json");
+    if let Some(e) = crate::io::wrong_model_kind(&config, "ra6d-dehaze-net") {
+        return Err(e);
+    }
+    let info: ModelInfo = crate::dataset::bop::read_json(&config)?;
     let mut net = DehazeNet::new(&info.net, dev);
     let weights = dir.join("model.safetensors");
     if !weights.exists() {

@@ -118,6 +118,36 @@ pub fn write_bytes_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     write_atomic(path, |w| w.write_all(bytes).map_err(|e| Error::io(path, e)))
 }
 
+/// The `kind` of a model directory's `config.json` (`ra6d-pose-net`,
+/// `ra6d-dehaze-net`), when the file is JSON with one; read before the typed parse so
+/// that one kind of model given for another gets a message that says so.
+pub fn model_kind(config: &Path) -> Option<String> {
+    let bytes = std::fs::read(config).ok()?;
+    let v: serde_json::Value = serde_json::from_slice(&bytes).ok()?;
+    v.get("kind")?.as_str().map(str::to_string)
+}
+
+/// The error for a model directory of the wrong kind, or `None`.
+pub fn wrong_model_kind(config: &Path, want: &str) -> Option<Error> {
+    let what = |k: &str| match k {
+        "ra6d-pose-net" => Some("a pose model (`ra6d train`)"),
+        "ra6d-dehaze-net" => Some("a dehazing model (`ra6d train-dehaze`)"),
+        _ => None,
+    };
+    let got = model_kind(config)?;
+    if got == want {
+        return None;
+    }
+    let (Some(g), Some(w)) = (what(&got), what(want)) else {
+        return None;
+    };
+    Some(Error::invalid(
+        config,
+        "kind",
+        format!("this is {g}, not {w}"),
+    ))
+}
+
 /// Reads a whole file, naming it in the error.
 pub fn read_bytes(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| Error::io(path, e))

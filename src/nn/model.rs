@@ -139,6 +139,9 @@ pub fn read_info(dir: &Path) -> Result<ModelInfo> {
             "missing: not a pose model directory (make one with `ra6d train`)",
         ));
     }
+    if let Some(e) = crate::io::wrong_model_kind(&path, KIND) {
+        return Err(e);
+    }
     let info: ModelInfo = crate::dataset::bop::read_json(&path)?;
     if info.kind != KIND {
         return Err(Error::invalid(

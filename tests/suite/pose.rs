@@ -234,6 +234,31 @@ fn bad_models_and_frames_exit_2_naming_the_file() {
         "{}",
         o.stderr
     );
+    // one kind of model given for the other: a message that says so (it used to be
+    // "missing field `preset`")
+    let dehaze_model = Path::new(env!("CARGO_MANIFEST_DIR")).join("sample_data/models/dehaze");
+    let o = ra6d(&["infer", "--dataset", s(ds), "--model", s(&dehaze_model)]);
+    o.expect_code(2);
+    assert!(
+        o.stderr.contains("this is a dehazing model") && o.stderr.contains("not a pose model"),
+        "{}",
+        o.stderr
+    );
+    let o = ra6d(&[
+        "dehaze",
+        "--dataset",
+        s(ds),
+        "--method",
+        "net",
+        "--model",
+        s(&cat),
+    ]);
+    o.expect_code(2);
+    assert!(
+        o.stderr.contains("this is a pose model") && o.stderr.contains("not a dehazing model"),
+        "{}",
+        o.stderr
+    );
     // config.json whose widths do not match the weights
     let bad = ds.join("bad_shapes");
     std::fs::create_dir_all(&bad).unwrap();
