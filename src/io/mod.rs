@@ -68,10 +68,11 @@ fn sweep_stale_once(dir: &Path) {
     use std::collections::HashSet;
     use std::sync::{Mutex, OnceLock};
     static SWEPT: OnceLock<Mutex<HashSet<std::path::PathBuf>>> = OnceLock::new();
+    // called on every write: look up before allocating the folder's path
     let first = SWEPT
         .get_or_init(|| Mutex::new(HashSet::new()))
         .lock()
-        .map(|mut s| s.insert(dir.to_path_buf()))
+        .map(|mut s| !s.contains(dir) && s.insert(dir.to_path_buf()))
         .unwrap_or(false);
     if first {
         sweep_stale(dir);

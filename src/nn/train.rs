@@ -241,19 +241,21 @@ fn make_item(
             let (cls, centre) = instance_centre(&tf.frame, objects, j);
             let d = objects.diameters[cls - 1];
             let w = super::crop::Window::jittered(&tf.frame.k, centre, d, cc, &mut rng)?;
-            let mut c = super::crop::crop(view, &tf.frame.k, &tf.frame.labels, &w, cc.size);
             // the localiser's centre error, as the window's shift: the window centre
             // at the object's depth, the depth itself off by up to ± shift · d
             let z = centre[2] + rand::Rng::random_range(&mut rng, -1.0..1.0) * cc.jitter_shift * d;
             let half = w.side as f64 / 2.0;
-            let p = c.k.back_project(half - 0.5, half - 0.5, z);
+            let p = w
+                .intrinsics(&tf.frame.k)
+                .back_project(half - 0.5, half - 0.5, z);
             let origin = [p.x as f32, p.y as f32, p.z as f32];
-            c.keep_ball([p.x, p.y, p.z], cc.radius * d);
-            let o = other.map(|o| {
-                let mut oc = super::crop::crop(o, &tf.frame.k, &[], &w, cc.size);
-                oc.keep_ball([p.x, p.y, p.z], cc.radius * d);
-                oc.view
-            });
+            let cut = |v: &data::View, labels: &[u8]| {
+                let mut c = super::crop::crop(v, &tf.frame.k, labels, &w, cc.size);
+                c.keep_ball([p.x, p.y, p.z], cc.radius * d);
+                c
+            };
+            let c = cut(view, &tf.frame.labels);
+            let o = other.map(|o| cut(o, &[]).view);
             (
                 std::borrow::Cow::Owned(c.view),
                 o.map(std::borrow::Cow::Owned),
