@@ -17,9 +17,9 @@ use std::path::{Path, PathBuf};
 /// score wins; a GT instance without an estimate counts as wrong. Only the JSON files,
 /// the meshes and the predictions are read.
 ///
-/// An estimated R that is not a rotation (max |RᵀR − I| > 1e-3 or det ≤ 0) is an error
-/// naming the file and line; with --fix-rotations it is replaced by the nearest rotation
-/// (SVD) with a warning.
+/// An estimated or GT R that is not a rotation (max |RᵀR − I| > 1e-3 or det ≤ 0) is an
+/// error naming the file and line (or image); with --fix-rotations it is replaced by the
+/// nearest rotation (SVD) with a warning.
 #[derive(Debug, clap::Args)]
 #[command(long_about)]
 pub struct Args {
@@ -50,7 +50,8 @@ pub struct Args {
     /// Write one CSV row per GT instance (both ADD and ADD-S) to this file.
     #[arg(long, value_name = "FILE")]
     errors: Option<PathBuf>,
-    /// Replace estimated rotations that are not orthonormal by the nearest rotation.
+    /// Replace rotations that are not orthonormal, estimated or ground truth, by the
+    /// nearest rotation (with a warning) instead of refusing the file.
     #[arg(long)]
     fix_rotations: bool,
     /// Score only GT instances with at least this visible fraction (scene_gt_info.json),
@@ -169,7 +170,11 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             both_metrics: args.errors.is_some(),
         },
     };
-    let all = eval::load_ground_truth(&ds, &args.split, &objects)?;
+    let mut gt_warnings = Vec::new();
+    let all = eval::load_ground_truth(&ds, &args.split, &objects, rotations, &mut gt_warnings)?;
+    for w in &gt_warnings {
+        ui.warn(w);
+    }
     let targets = eval::select_targets(&ds.root, &args.split, all, args.min_visib)?;
     if !targets.ignored.is_empty() {
         ui.detail(format!(

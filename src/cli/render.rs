@@ -56,7 +56,8 @@ pub struct Args {
     /// Downscale factor of the written image.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     scale: u32,
-    /// Replace estimated rotations that are not orthonormal by the nearest rotation.
+    /// Replace rotations that are not orthonormal, estimated or ground truth, by the
+    /// nearest rotation (with a warning) instead of refusing the file.
     #[arg(long)]
     fix_rotations: bool,
 }
@@ -362,7 +363,11 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         if let std::collections::btree_map::Entry::Vacant(slot) = gt.entry(f.scene.id) {
             let p = f.scene.gt_path();
             slot.insert(if p.exists() {
-                bop::read_scene_gt(&p)?
+                let mut g = bop::read_scene_gt(&p)?;
+                for w in bop::check_gt_rotations(&p, &mut g, rotations)? {
+                    ui.warn(&w);
+                }
+                g
             } else {
                 BTreeMap::new()
             });

@@ -200,6 +200,51 @@ pub fn read_scene_camera(path: &Path) -> Result<BTreeMap<u32, CameraEntry>> {
     Ok(map)
 }
 
+/// Checks that every GT rotation of a `scene_gt.json` is one (the tolerance used for
+/// estimates): [`RotationCheck::Strict`] refuses the first that is not, naming the file,
+/// the image and the error; [`RotationCheck::Repair`] replaces it by the nearest rotation
+/// and returns a warning for it.
+///
+/// [`RotationCheck::Strict`]: super::results::RotationCheck::Strict
+/// [`RotationCheck::Repair`]: super::results::RotationCheck::Repair
+pub fn check_gt_rotations(
+    path: &Path,
+    gt: &mut BTreeMap<u32, Vec<GtEntry>>,
+    rotations: super::results::RotationCheck,
+) -> Result<Vec<String>> {
+    let mut warnings = Vec::new();
+    for (im_id, list) in gt.iter_mut() {
+        for (k, g) in list.iter_mut().enumerate() {
+            let pose = g.pose();
+            if pose.is_rotation() {
+                continue;
+            }
+            let (err, det) = pose.orthonormality_error();
+            let what =
+                format!("cam_R_m2c is not a rotation (max |RᵀR − I| = {err:.2e}, det = {det:.4})");
+            match rotations {
+                super::results::RotationCheck::Strict => {
+                    return Err(Error::invalid(
+                        path,
+                        format!("image {im_id}, instance {k}"),
+                        format!(
+                            "{what}; pass --fix-rotations to replace it by the nearest rotation"
+                        ),
+                    ))
+                }
+                super::results::RotationCheck::Repair => {
+                    warnings.push(format!(
+                        "{}: image {im_id}, instance {k}: {what}; replaced by the nearest rotation",
+                        path.display()
+                    ));
+                    g.cam_r_m2c = pose.orthonormalized().r_row_major().to_vec();
+                }
+            }
+        }
+    }
+    Ok(warnings)
+}
+
 /// Reads `scene_gt.json`, checking that every rotation has 9 and every translation 3
 /// finite values.
 pub fn read_scene_gt(path: &Path) -> Result<BTreeMap<u32, Vec<GtEntry>>> {

@@ -113,6 +113,13 @@ pub fn read_estimates(path: &Path, rotations: RotationCheck) -> Result<EstimateS
         let im_id = parse_num(path, line, "im_id", get(1))?;
         let obj_id = parse_num(path, line, "obj_id", get(2))?;
         let score: f64 = parse_num(path, line, "score", get(3))?;
+        if !score.is_finite() {
+            return Err(Error::invalid(
+                path,
+                format!("line {line}, column score"),
+                format!("expected a finite number, got \"{}\"", get(3)),
+            ));
+        }
         let r = parse_vec(path, line, "R", get(4), 9)?;
         let t = parse_vec(path, line, "t", get(5), 3)?;
         let time = match time_col.and_then(|c| rec.get(c)) {

@@ -122,7 +122,17 @@ pub fn read_mask(path: &Path) -> Result<GrayImage> {
             .into_iter()
             .map(|v| if v > 0 { 255 } else { 0 })
             .collect(),
-        other => other.to_luma8().into_raw(),
+        DynamicImage::ImageLumaA8(_) | DynamicImage::ImageLumaA16(_) => img.to_luma8().into_raw(),
+        other => {
+            return Err(Error::invalid(
+                path,
+                "colour type",
+                format!(
+                    "expected a single-channel (grey) mask, got {:?}",
+                    other.color()
+                ),
+            ))
+        }
     };
     Image::from_vec(size, data).map_err(|e| Error::invalid(path, "pixels", e.to_string()))
 }

@@ -575,10 +575,17 @@ pub fn load_ground_truth(
     ds: &crate::dataset::Dataset,
     split: &str,
     objects: &[u32],
+    rotations: crate::dataset::results::RotationCheck,
+    warnings: &mut Vec<String>,
 ) -> crate::Result<Vec<GtInstance>> {
     let mut out = Vec::new();
     for scene in ds.scenes(split)? {
-        let gt = crate::dataset::bop::read_scene_gt(&scene.gt_path())?;
+        let mut gt = crate::dataset::bop::read_scene_gt(&scene.gt_path())?;
+        warnings.extend(crate::dataset::bop::check_gt_rotations(
+            &scene.gt_path(),
+            &mut gt,
+            rotations,
+        )?);
         let info_path = scene.gt_info_path();
         let info = if info_path.exists() {
             Some(crate::dataset::bop::read_scene_gt_info(&info_path)?)

@@ -232,3 +232,79 @@ fn usage_errors_exit_2() {
     out.expect_code(2);
     ra6d(&["--help"]).expect_code(0);
 }
+
+#[test]
+fn gt_rotation_not_orthonormal_is_refused_like_an_estimate() {
+    let t = eval_fixture();
+    let p = t.path().join("test/000001/scene_gt.json");
+    let text = std::fs::read_to_string(&p).unwrap();
+    // image 1's identity rotation, one entry stretched
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["1"][0]["cam_R_m2c"][4] = serde_json::json!(1.2);
+    std::fs::write(&p, serde_json::to_string(&v).unwrap()).unwrap();
+    expect_eval_error(
+        t.path(),
+        &[],
+        &[
+            "test/000001/scene_gt.json",
+            "image 1, instance 0",
+            "not a rotation",
+            "--fix-rotations",
+        ],
+    );
+    // --fix-rotations applies to the ground truth too: a warning, and the run goes on
+    let out = ra6d_in(Some(t.path()), &["eval", "--fix-rotations"]);
+    out.expect_code(0);
+    assert!(
+        out.stderr.contains("scene_gt.json: image 1, instance 0")
+            && out.stderr.contains("nearest rotation"),
+        "{}",
+        out.stderr
+    );
+}
+
+#[test]
+fn predictions_nan_score_is_refused_like_a_nan_translation() {
+    let t = eval_fixture();
+    write_predictions(
+        t.path(),
+        &format!("{HEADER}1,0,1,nan,1 0 0 0 1 0 0 0 1,0 0 500,-1\n"),
+    );
+    expect_eval_error(
+        t.path(),
+        &[],
+        &["predictions/p.csv", "line 2, column score", "finite"],
+    );
+    write_predictions(
+        t.path(),
+        &format!("{HEADER}1,0,1,1,1 0 0 0 1 0 0 0 1,0 nan 500,-1\n"),
+    );
+    expect_eval_error(
+        t.path(),
+        &[],
+        &["predictions/p.csv", "line 2, column t", "finite"],
+    );
+}
+
+#[test]
+fn inspect_as_mask_refuses_an_rgb_image() {
+    let t = tempfile::tempdir().unwrap();
+    let p = t.path().join("rgb.png");
+    let img =
+        ra6d::image::RgbImage::from_vec(ra6d::image::ImageSize::new(4, 3), vec![7u8; 36]).unwrap();
+    ra6d::io::png::write_rgb(&p, &img).unwrap();
+    let out = ra6d(&["inspect", "--as", "mask", s(&p)]);
+    out.expect_code(2);
+    assert_eq!(out.stderr.lines().count(), 1, "{}", out.stderr);
+    assert!(
+        out.stderr.contains("rgb.png") && out.stderr.contains("single-channel"),
+        "{}",
+        out.stderr
+    );
+    // a grey mask is fine
+    let m = t.path().join("m.png");
+    let g = ra6d::image::GrayImage::from_vec(ra6d::image::ImageSize::new(4, 3), vec![255u8; 12])
+        .unwrap();
+    ra6d::io::png::write_gray(&m, &g).unwrap();
+    ra6d(&["inspect", "--as", "mask", s(&m)]).expect_code(0);
+}
