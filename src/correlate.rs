@@ -309,6 +309,10 @@ pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -
             cfg.bins
         )));
     }
+    ds.require_pairs(
+        &cfg.split,
+        "correlate compares each aerosol depth with its clean twin",
+    )?;
     // frames per object: (scene, im, depth_scale)
     let mut jobs: Vec<(usize, Scene, u32, f64)> = Vec::new();
     let mut scale: Option<f64> = None;

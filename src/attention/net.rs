@@ -770,6 +770,12 @@ pub fn train(
     cfg.augment
         .check()
         .map_err(|m| crate::Error::Usage(format!("augmentation {m}")))?;
+    for (ds, split) in sources {
+        ds.require_pairs(
+            split,
+            "the dehazing network learns to restore each aerosol frame to its clean twin",
+        )?;
+    }
     if !(cfg.prior_weight.is_finite() && cfg.prior_weight >= 0.0) {
         return Err(crate::Error::Usage(format!(
             "--prior-weight: expected a number ≥ 0, got {}",

@@ -70,15 +70,28 @@ pub struct Args {
     oracle_centres: bool,
     /// How the second stage turns its outputs into a pose: `keypoints` (FFB6D's voted
     /// keypoints and Kabsch) or `coords` (a robust Kabsch of the coordinate head's dense
-    /// model-frame correspondences; models with a coordinate head).
+    /// model-frame correspondences; models with a coordinate head) or `rotation` (the
+    /// rotation head's anchor and correction, the voted centre; models with one).
     #[arg(long, value_enum, default_value = "keypoints")]
     fit: Fit,
+    /// Whose frames to run on: default the model's (students aerosol, teachers clean).
+    /// A plain BOP dataset has one set of frames, used whatever this says: say `aerosol`
+    /// for real aerosol captures (default then clean). The sidecar records the condition.
+    #[arg(long, value_enum)]
+    condition: Option<Cond>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Cond {
+    Clean,
+    Aerosol,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum Fit {
     Keypoints,
     Coords,
+    Rotation,
 }
 
 fn model_name(dir: &Path) -> String {
@@ -121,6 +134,15 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         }
         pred.fit_coords = true;
     }
+    if args.fit == Fit::Rotation {
+        if pred.info.net.rot_bins == 0 {
+            anyhow::bail!(
+                "--fit rotation: {} has no rotation head (net.rot_bins)",
+                args.model.join("config.json").display()
+            );
+        }
+        pred.fit_rotation = true;
+    }
     let objects = match &args.objects {
         Some(s) => {
             let o = ds.resolve_objects(s)?;
@@ -150,11 +172,25 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         anyhow::bail!("no frames to process (objects {objects:?})");
     }
     let jobs = args.jobs.unwrap_or_else(rayon::current_num_threads).max(1);
-    let condition = if pred.info.is_student() {
-        "aerosol"
-    } else {
-        "clean"
+    let plain = ds.is_plain(&split)?;
+    let chosen = match args.condition {
+        Some(Cond::Clean) => Some(ra6d::dataset::Condition::Clean),
+        Some(Cond::Aerosol) => Some(ra6d::dataset::Condition::Aerosol),
+        // a plain dataset's frames are clean unless said otherwise
+        None if plain => Some(ra6d::dataset::Condition::Clean),
+        None => None,
     };
+    pred.condition = chosen;
+    if let Some(l) = pred.localiser.as_mut() {
+        l.condition = chosen;
+    }
+    if plain && args.condition.is_none() && pred.info.is_student() {
+        ui.warn(format!(
+            "{}: a plain BOP dataset; its frames are recorded as clean (pass --condition aerosol for aerosol captures)",
+            ds.root.join(&split).display()
+        ));
+    }
+    let condition = pred.condition().dir_name();
     ui.info(format!(
         "{} ({}), {} frames, {condition} condition, {jobs} at a time",
         args.model.display(),
@@ -211,11 +247,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let bar = ui.progress();
     let mut rep = infer_frames(&pred, &frames, jobs, args.seed, &bar)?;
     let refined = if args.refine {
-        let cond = if condition == "aerosol" {
-            ra6d::dataset::Condition::Aerosol
-        } else {
-            ra6d::dataset::Condition::Clean
-        };
+        let cond = pred.condition();
         // unweighted: weighting by 1 − attention did not help (docs/results.md)
         let weight = false;
         let bar = ui.progress();
@@ -265,7 +297,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let extra = serde_json::json!({
         "model": args.model.display().to_string(),
         "model_config": pred.info.net,
-        "fit": if pred.fit_coords { "coords" } else { "keypoints" },
+        "fit": if pred.fit_coords { "coords" } else if pred.fit_rotation { "rotation" } else { "keypoints" },
         "objects": pred.info.objects,
         "dehaze": pred.info.dehaze,
         "variant": {

@@ -42,6 +42,10 @@ enum Format {
 
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let ds = Dataset::open(&args.dataset)?;
+    ds.require_pairs(
+        &args.split,
+        "quality compares each restored or aerosol frame with its clean twin",
+    )?;
     let jobs: Vec<_> = ds
         .frames(&args.split, &[])?
         .into_iter()

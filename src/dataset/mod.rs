@@ -342,6 +342,41 @@ impl Dataset {
         Ok(out)
     }
 
+    /// Checks that every scene of `split` has both halves of a pair (`clean/` and
+    /// `aerosol/`): what `purpose` needs (e.g. "quality compares each aerosol frame with
+    /// its clean twin"). A plain BOP scene, or a paired one with one half, is an error
+    /// naming the scene.
+    pub fn require_pairs(&self, split: &str, purpose: &str) -> Result<()> {
+        for scene in self.scenes(split)? {
+            let what = match scene.layout {
+                SceneLayout::Plain => {
+                    Some("a plain BOP scene (rgb/ and depth/ in it): no clean/aerosol pairs")
+                }
+                SceneLayout::Paired if scene.conditions().len() < 2 => {
+                    Some("has only one half of the paired layout")
+                }
+                SceneLayout::Paired => None,
+            };
+            if let Some(what) = what {
+                return Err(Error::invalid(
+                    &scene.dir,
+                    "layout",
+                    format!("{what}; {purpose}, which needs the paired layout (clean/ and aerosol/ in every scene)"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether `split` is in the plain BOP layout (its first scene is; frames of one
+    /// condition, whatever they show).
+    pub fn is_plain(&self, split: &str) -> Result<bool> {
+        Ok(self
+            .scenes(split)?
+            .first()
+            .is_some_and(|s| s.layout == SceneLayout::Plain))
+    }
+
     /// The scenes of `split`, in id order. A missing split folder is an error.
     pub fn scenes(&self, split: &str) -> Result<Vec<Scene>> {
         let dir = self.root.join(split);

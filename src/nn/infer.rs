@@ -100,6 +100,12 @@ pub struct Predictor {
     /// Fit the second stage's poses to the coordinate head's dense model-frame
     /// correspondences instead of the voted keypoints (models with `coord_head`).
     pub fit_coords: bool,
+    /// Take the second stage's rotations from the rotation head (models with
+    /// `rot_bins` > 0) and the translation from the voted centre.
+    pub fit_rotation: bool,
+    /// Whose frames to read: `None`, the model's own (students aerosol, teachers clean).
+    /// A plain BOP dataset has one set of frames, read whatever this says.
+    pub condition: Option<crate::dataset::Condition>,
 }
 
 /// The folder of a two-stage model's first stage.
@@ -163,6 +169,8 @@ impl Predictor {
             localiser,
             oracle_centres: false,
             fit_coords: false,
+            fit_rotation: false,
+            condition: None,
         })
         .map(|mut p| {
             p.points = p.info.net.points;
@@ -202,22 +210,29 @@ impl Predictor {
         }
     }
 
-    /// Reads the frame's depth and RGB of the model's condition at full resolution.
-    fn read(&self, f: &FrameRef) -> Result<RawFrame> {
+    /// Whose frames [`Predictor::predict`] reads: [`Predictor::condition`], else the
+    /// model's own.
+    pub fn condition(&self) -> crate::dataset::Condition {
         use crate::dataset::Condition;
-        use crate::io::png;
-        let cond = if self.info.is_student() {
+        self.condition.unwrap_or(if self.info.is_student() {
             Condition::Aerosol
         } else {
             Condition::Clean
-        };
+        })
+    }
+
+    /// Reads the frame's depth and RGB of [`Predictor::condition`] at full resolution.
+    fn read(&self, f: &FrameRef) -> Result<RawFrame> {
+        use crate::dataset::Condition;
+        use crate::io::png;
+        let cond = self.condition();
         let dpath = f.scene.depth_path(cond, f.im_id);
         let rpath = f.scene.rgb_path(cond, f.im_id);
         if cond == Condition::Aerosol && (!dpath.exists() || !rpath.exists()) {
             return Err(Error::invalid(
                 if dpath.exists() { &rpath } else { &dpath },
                 "aerosol frame",
-                "missing: this model takes aerosol frames (the scene has none)",
+                "missing: the scene has no aerosol frames (pass --condition clean to run on its clean frames)",
             ));
         }
         Ok(RawFrame {
@@ -443,6 +458,8 @@ impl Predictor {
         let kp = to_vec(out.kp);
         let ctr = to_vec(out.ctr);
         let coord = out.coord.filter(|_| self.fit_coords).map(to_vec);
+        let rot = out.rot.filter(|_| self.fit_rotation).map(to_vec);
+        let anchors = crate::geometry::so3::super_fibonacci(self.info.net.rot_bins);
         t.network += tn.elapsed().as_secs_f64() * 1e3;
         let classes = self.objects.ids.len() + 1;
         let n = cfg.points;
@@ -464,7 +481,18 @@ impl Predictor {
             );
             t.voting += voting;
             t.fit += fit;
+            let r = rot.as_ref().and_then(|r| {
+                let k = anchors.len();
+                let row = &r[b * (k + 6)..(b + 1) * (k + 6)];
+                rotation_from_head(row, &anchors)
+            });
             dets.extend(found.into_iter().map(|mut d| {
+                if let Some(r) = r {
+                    let c = self.objects.centres[cls - 1];
+                    let c = Vector3::new(c[0], c[1], c[2]);
+                    let t = Vector3::from(d.centre) - r * c;
+                    d.pose = Pose::new(r, t * 1000.0);
+                }
                 // the crop's inlier share, times the localiser's
                 d.score *= loc_score.max(1e-6).sqrt();
                 d
@@ -472,6 +500,20 @@ impl Predictor {
         }
         dets
     }
+}
+
+/// The rotation of one sample's rotation-head row (`bins` logits, then the 6-D
+/// correction, identity at 0): the top anchor times the correction.
+pub fn rotation_from_head(
+    row: &[f32],
+    anchors: &[nalgebra::Matrix3<f64>],
+) -> Option<nalgebra::Matrix3<f64>> {
+    let k = anchors.len();
+    let top = (0..k).max_by(|&i, &j| row[i].total_cmp(&row[j]))?;
+    let mut x: Vec<f64> = row[k..k + 6].iter().map(|&v| f64::from(v)).collect();
+    x[0] += 1.0;
+    x[4] += 1.0;
+    Some(anchors[top] * crate::geometry::so3::from_6d(&x)?)
 }
 
 /// What the two stages did on the instances of some frames, against the ground truth

@@ -748,3 +748,52 @@ fn dense_heads_train_and_exact_pixel_offsets_vote_the_centre() {
     }
     assert!(last < 0.5 * first, "dense loss {first} → {last}");
 }
+
+#[test]
+fn rotation_head_losses_and_decoding_agree() {
+    use crate::geometry::so3;
+    let dev = Device::flex();
+    let anchors = so3::super_fibonacci(16);
+    let k = anchors.len();
+    // sample 0: its GT is anchor 3 exactly, the output picks anchor 3, no correction;
+    // sample 1: GT turned 10° from anchor 9 about z, the output picks anchor 5
+    let turn =
+        nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), 10f64.to_radians()).into_inner();
+    let targets = vec![Some((1, anchors[3])), Some((1, anchors[9] * turn)), None];
+    let mut rows = vec![0f32; 3 * (k + 6)];
+    rows[3] = 5.0;
+    rows[(k + 6) + 5] = 5.0;
+    let rot = Tensor::<2>::from_data(TensorData::new(rows.clone(), [3, k + 6]), &dev);
+    let (ce, pm, acc) =
+        super::train::rot_losses(rot, &targets, &anchors, &objects(), &dev).expect("two targets");
+    // top-1: sample 0 right, sample 1 wrong (unless anchor 9 is not the nearest)
+    assert_eq!(so3::nearest(&anchors, &(anchors[9] * turn)).0, 9);
+    assert!((acc - 0.5).abs() < 1e-12);
+    // cross-entropy: −log softmax at the right anchor; 5 on one logit of 16
+    let p_top = (5f64.exp() / (5f64.exp() + 15.0)).ln();
+    let p_other = (1.0 / (5f64.exp() + 15.0)).ln();
+    let ce = f64::from(ce.into_scalar::<f32>());
+    assert!((ce + (p_top + p_other) / 2.0).abs() < 1e-4, "{ce}");
+    // point matching (from the GT anchor): 0 for sample 0; for sample 1 the 10° turn
+    // moves each keypoint by |R_z(10°) v − v|₁ rotated, so compare with the direct sum
+    let o = objects();
+    let mut want = 0.0;
+    for kp in &o.keypoints[0] {
+        let v = Vector3::new(kp[0], kp[1], kp[2]);
+        want += (anchors[9] * v - anchors[9] * turn * v).abs().sum();
+    }
+    want /= 2.0 * o.keypoints[0].len() as f64;
+    let pm = f64::from(pm.into_scalar::<f32>());
+    assert!((pm - want).abs() < 1e-5, "{pm} vs {want}");
+    // decoding: the top anchor times the correction
+    let r0 = super::infer::rotation_from_head(&rows[..k + 6], &anchors).unwrap();
+    assert!((r0 - anchors[3]).norm() < 1e-9);
+    let mut row = rows[k + 6..2 * (k + 6)].to_vec();
+    // a correction of 90° about x: columns (1,0,0) and (0,0,1) → 6-D offsets from identity
+    row[k + 4] = -1.0;
+    row[k + 5] = 1.0;
+    let r1 = super::infer::rotation_from_head(&row, &anchors).unwrap();
+    let rx = nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2)
+        .into_inner();
+    assert!((r1 - anchors[5] * rx).norm() < 1e-6);
+}

@@ -288,3 +288,123 @@ fn fog_refuses_paired_data_and_an_output_inside_its_input() {
     o.expect_code(2);
     assert!(o.stderr.contains("noise_amount"), "{}", o.stderr);
 }
+
+#[test]
+fn paired_only_commands_refuse_a_plain_dataset() {
+    let t = tempfile::tempdir().unwrap();
+    plain_dataset(t.path());
+    let plain = t.path().join("plain");
+    let out = t.path().join("out");
+    let d = s(&plain);
+    let o = s(&out);
+    let runs: [&[&str]; 4] = [
+        &[
+            "quality",
+            "--dataset",
+            d,
+            "--images",
+            "aerosol",
+            "--split",
+            "test",
+        ],
+        &[
+            "correlate",
+            "--dataset",
+            d,
+            "--attention",
+            "target",
+            "--split",
+            "test",
+        ],
+        &["train-dehaze", "--dataset", d, "--out", o, "--epochs", "1"],
+        &[
+            "train",
+            "--dataset",
+            d,
+            "--role",
+            "student",
+            "--no-distill",
+            "--from-scratch",
+            "--preset",
+            "tiny",
+            "--dehaze",
+            "dcp",
+            "--epochs",
+            "1",
+            "--out",
+            o,
+        ],
+    ];
+    for args in runs {
+        let r = ra6d(args);
+        r.expect_code(2);
+        assert_eq!(r.stdout, "", "{args:?}: no data after an error");
+        assert_eq!(r.stderr.lines().count(), 1, "{args:?}: {}", r.stderr);
+        assert!(
+            r.stderr.contains("000006") && r.stderr.contains("paired layout"),
+            "{args:?}: {}",
+            r.stderr
+        );
+        assert!(!out.exists(), "{args:?}: output left behind");
+    }
+}
+
+#[test]
+fn sensor_frame_commands_run_on_a_plain_dataset_and_record_the_condition() {
+    let t = tempfile::tempdir().unwrap();
+    plain_dataset(t.path());
+    let plain = t.path().join("plain");
+    let d = s(&plain);
+    ra6d(&[
+        "dehaze",
+        "--dataset",
+        d,
+        "--method",
+        "dcp",
+        "--split",
+        "test",
+        "-q",
+    ])
+    .expect_code(0);
+    ra6d(&["agp", "--dataset", d, "--split", "test", "-q"]).expect_code(0);
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("sample_data/models");
+    let model = shipped.join("ra6d");
+    // the shipped models know all four objects: their keypoints and models
+    for f in ["keypoints.json", "models_info.json"] {
+        std::fs::copy(shipped.join(f), plain.join("models").join(f)).unwrap();
+    }
+    let pred = t.path().join("p.csv");
+    let run = |extra: &[&str]| {
+        let mut a = vec![
+            "infer",
+            "--dataset",
+            d,
+            "--split",
+            "test",
+            "--model",
+            s(&model),
+            "--objects",
+            "cat,ballvalve",
+            "--out",
+            s(&pred),
+        ];
+        a.extend_from_slice(extra);
+        let r = ra6d(&a);
+        r.expect_code(0);
+        let side: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(t.path().join("p.csv.json")).unwrap())
+                .unwrap();
+        (
+            r.stderr.clone(),
+            side["condition"].as_str().unwrap().to_string(),
+        )
+    };
+    // a student on plain frames: recorded as clean, with a warning saying how to say otherwise
+    let (err, cond) = run(&[]);
+    assert_eq!(cond, "clean");
+    assert!(err.contains("--condition aerosol"), "{err}");
+    // real aerosol captures: said so, and recorded so
+    let (err, cond) = run(&["--condition", "aerosol"]);
+    assert_eq!(cond, "aerosol");
+    assert!(!err.contains("warning"), "{err}");
+}
