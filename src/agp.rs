@@ -650,6 +650,29 @@ pub fn agp_dataset(
         return Err(crate::Error::Usage("--points: expected at least 1".into()));
     }
     let frames = ds.frames(&cfg.split, &cfg.objects)?;
+    // each scene's AGPs record the makers of the restored images and attention maps
+    // they were built from
+    use crate::dataset::provenance::{self, Derived, Provenance};
+    for scene in provenance::scenes_of(&frames, |i| cfg.shard.keeps(i)) {
+        let mut p = Provenance::new(
+            "ra6d agp",
+            match cfg.rgb {
+                RgbSource::Restored => "restored",
+                RgbSource::Raw => "raw",
+            },
+            serde_json::json!({"points": cfg.points, "seed": cfg.seed}),
+        );
+        let mut inputs = vec![Derived::Attention];
+        if cfg.rgb == RgbSource::Restored {
+            inputs.push(Derived::Restored);
+        }
+        for d in inputs {
+            if let Some(r) = provenance::read(scene, d)? {
+                p.inputs.insert(d.name().to_string(), r);
+            }
+        }
+        provenance::claim(scene, Derived::Agp, &p, cfg.force)?;
+    }
     Ok(crate::progress::run_batch(
         &frames,
         cfg.shard,

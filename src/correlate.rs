@@ -122,6 +122,10 @@ impl Density {
 pub struct Report {
     /// [`SCHEMA_VERSION`].
     pub schema_version: u32,
+    /// What was measured, and how: split, attention source and whose maps, missing
+    /// readings, levels, bootstrap replicates and seed.
+    #[serde(default)]
+    pub settings: serde_json::Value,
     /// Rows: per object then `all`, scene scope first.
     pub rows: Vec<Row>,
     /// The scene-scope density of all frames (not serialised).
@@ -419,8 +423,42 @@ pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -
         cfg,
     ));
     scene_rows.extend(object_rows);
+    let attention_by = match cfg.source {
+        AttentionSource::Files => {
+            let scenes: Vec<&Scene> = {
+                let mut v: Vec<&Scene> = Vec::new();
+                for (_, sc, _, _) in &jobs {
+                    if !v.iter().any(|s| s.id == sc.id) {
+                        v.push(sc);
+                    }
+                }
+                v
+            };
+            crate::dataset::provenance::summary(
+                &scenes,
+                crate::dataset::provenance::Derived::Attention,
+            )?
+            .1
+        }
+        AttentionSource::Target => serde_json::Value::Null,
+    };
     Ok(Report {
         schema_version: SCHEMA_VERSION,
+        settings: serde_json::json!({
+            "split": cfg.split,
+            "attention": match cfg.source {
+                AttentionSource::Files => "files",
+                AttentionSource::Target => "target",
+            },
+            "attention_by": attention_by,
+            "missing": match cfg.missing {
+                Missing::Literal => "literal",
+                Missing::Exclude => "exclude",
+            },
+            "bins": cfg.bins,
+            "bootstrap": cfg.bootstrap,
+            "seed": cfg.seed,
+        }),
         rows: scene_rows,
         density: Some(density),
     })

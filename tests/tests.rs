@@ -13,6 +13,8 @@ mod eval;
 mod fog;
 #[path = "suite/pose.rs"]
 mod pose;
+#[path = "suite/provenance.rs"]
+mod provenance;
 #[path = "suite/refine.rs"]
 mod refine;
 #[path = "suite/reliability.rs"]

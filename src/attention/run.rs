@@ -2,6 +2,7 @@
 //! of every frame, in parallel, resumable (existing outputs are kept unless forced).
 
 use super::{target, Restorer};
+use crate::dataset::provenance::{self, Derived, Provenance};
 use crate::dataset::{Condition, Dataset, Scene};
 use crate::error::{Error, Result};
 use crate::io::{exr, png};
@@ -29,6 +30,30 @@ pub struct DehazeConfig {
     pub force: bool,
     /// The part of the frames to process.
     pub shard: crate::progress::Shard,
+    /// What the maps are recorded as made by ([`Method::provenance`] fills it in).
+    pub provenance: Provenance,
+}
+
+impl Method {
+    /// The record of this method's maps: `model_dir` for the network.
+    pub fn provenance(&self, model_dir: Option<&std::path::Path>) -> Result<Provenance> {
+        let p = |m: &str, s: serde_json::Value| Provenance::new("ra6d dehaze", m, s);
+        Ok(match self {
+            Method::Target => p("target", serde_json::Value::Null),
+            Method::Restore(Restorer::Dcp(d)) => {
+                p("dcp", serde_json::to_value(d).unwrap_or_default())
+            }
+            Method::Restore(Restorer::Cap(c)) => {
+                p("cap", serde_json::to_value(c).unwrap_or_default())
+            }
+            Method::Restore(Restorer::Net(_)) => {
+                let dir = model_dir.ok_or_else(|| {
+                    Error::Internal("the network's provenance needs its model folder".into())
+                })?;
+                p("net", serde_json::Value::Null).with_model(dir, &dir.join("model.safetensors"))?
+            }
+        })
+    }
 }
 
 fn one(scene: &Scene, im: u32, method: &Method) -> Result<()> {
@@ -66,6 +91,14 @@ pub fn dehaze_dataset(
     progress: &dyn Progress,
 ) -> Result<BatchReport> {
     let frames = ds.frames(&cfg.split, &cfg.objects)?;
+    // claim the folders of every scene of this shard's frames before writing a frame
+    let scenes = provenance::scenes_of(&frames, |i| cfg.shard.keeps(i));
+    for scene in &scenes {
+        if matches!(cfg.method, Method::Restore(_)) {
+            provenance::claim(scene, Derived::Restored, &cfg.provenance, cfg.force)?;
+        }
+        provenance::claim(scene, Derived::Attention, &cfg.provenance, cfg.force)?;
+    }
     Ok(run_batch(&frames, cfg.shard, "frames", progress, |f| {
         let (scene, im) = (&f.scene, f.im_id);
         let done = scene.attention_path(im).exists()

@@ -52,6 +52,16 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let bar = ui.progress();
     let t0 = std::time::Instant::now();
     let rep = agp_dataset(&ds, &cfg, &bar)?;
+    {
+        use ra6d::dataset::provenance::{scenes_of, summary, Derived};
+        let frames = ds.frames(&cfg.split, &cfg.objects)?;
+        let scenes = scenes_of(&frames, |i| cfg.shard.keeps(i));
+        let mut used = vec![summary(&scenes, Derived::Attention)?.0];
+        if cfg.rgb == RgbSource::Restored {
+            used.push(summary(&scenes, Derived::Restored)?.0);
+        }
+        ui.info(format!("built from {}", used.join("; ")));
+    }
     for e in &rep.failed {
         eprintln!("error: {e}");
     }

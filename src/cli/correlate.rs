@@ -137,6 +137,17 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         }
     }
     let rep = correlate(&ds, &cfg, &bar)?;
+    if cfg.source == AttentionSource::Files {
+        let frames = ds.frames(&cfg.split, &cfg.objects)?;
+        let scenes = ra6d::dataset::provenance::scenes_of(&frames, |_| true);
+        ui.info(
+            ra6d::dataset::provenance::summary(
+                &scenes,
+                ra6d::dataset::provenance::Derived::Attention,
+            )?
+            .0,
+        );
+    }
     if let Some(p) = &args.plot {
         ra6d::report::plot::correlation_plot(&rep, p)?;
         ui.info(format!("wrote {}", p.display()));

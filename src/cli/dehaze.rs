@@ -11,7 +11,9 @@ use ra6d::attention::{CapParams, DcpParams, Restorer};
 /// `dcp` (dark channel prior, 15×15 patch, ω 0.95, t0 0.1, guided filter r 60),
 /// `cap` (colour attenuation prior), `target` (the pair-derived target Y_aerosol −
 /// Y_clean, min-max normalised; attention only, needs the clean half). Frames are done in
-/// parallel; existing outputs are kept unless --force. A bad frame is reported and the
+/// parallel; existing outputs are kept unless --force. Each scene records which method
+/// (and model) made its maps in `.ra6d/restored.json` and `.ra6d/attention.json`: a run
+/// with another method is refused unless --force, which replaces them. A bad frame is reported and the
 /// others go on; the exit status is 2 if any failed.
 #[derive(Debug, clap::Args)]
 #[command(long_about)]
@@ -52,12 +54,14 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             )))
         }
     };
+    let provenance = method.provenance(args.model.as_deref())?;
     let cfg = DehazeConfig {
         split: args.select.split.clone(),
         objects,
         method,
         force: args.force,
         shard: args.select.shard,
+        provenance,
     };
     let bar = ui.progress();
     let t0 = std::time::Instant::now();

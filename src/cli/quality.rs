@@ -51,6 +51,26 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         .into_iter()
         .filter_map(|f| f.objects.first().map(|&o| (f.scene, f.im_id, o)))
         .collect();
+    // whose restored images these are
+    let restored_by = if args.images == Images::Restored {
+        let scenes: Vec<&ra6d::dataset::Scene> = {
+            let mut v: Vec<&ra6d::dataset::Scene> = Vec::new();
+            for (sc, _, _) in &jobs {
+                if !v.iter().any(|s| s.id == sc.id) {
+                    v.push(sc);
+                }
+            }
+            v
+        };
+        let (line, json) = ra6d::dataset::provenance::summary(
+            &scenes,
+            ra6d::dataset::provenance::Derived::Restored,
+        )?;
+        ui.info(line);
+        json
+    } else {
+        serde_json::Value::Null
+    };
     let bar = ui.progress();
     ra6d::progress::Progress::start(&bar, jobs.len() as u64, "frames");
     let scores: Vec<anyhow::Result<(u32, f64, f64)>> = jobs
@@ -107,7 +127,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
                 .map(|(n, v)| serde_json::json!({"object": n, "frames": v.len(), "psnr_db": mean(v, 0), "ssim": mean(v, 1)}))
                 .collect();
             serde_json::to_string_pretty(
-                &serde_json::json!({"schema_version": 1, "images": format!("{:?}", args.images).to_lowercase(), "rows": rows}),
+                &serde_json::json!({"schema_version": 1, "images": format!("{:?}", args.images).to_lowercase(), "restored_by": restored_by, "rows": rows}),
             )? + "\n"
         }
         Format::Table => Table {

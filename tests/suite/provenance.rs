@@ -1,0 +1,182 @@
+//! Derived maps record who made them: a run with another method is refused unless
+//! forced, and consumers say whose maps they used.
+
+use crate::util::{ra6d, s};
+use std::path::Path;
+
+fn small_paired(root: &Path) {
+    ra6d(&[
+        "synth",
+        "--out",
+        s(root),
+        "--objects",
+        "cat",
+        "--frames",
+        "1",
+        "--splits",
+        "test",
+        "-q",
+    ])
+    .expect_code(0);
+}
+
+fn record(root: &Path, name: &str) -> serde_json::Value {
+    let p = root.join(format!("test/000006/.ra6d/{name}.json"));
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+#[test]
+fn another_dehazing_method_is_refused_unless_forced_and_consumers_name_the_maker() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path();
+    small_paired(d);
+    ra6d(&[
+        "dehaze",
+        "--dataset",
+        s(d),
+        "--method",
+        "dcp",
+        "--split",
+        "test",
+        "-q",
+    ])
+    .expect_code(0);
+    assert_eq!(record(d, "restored")["method"], "dcp");
+    assert_eq!(record(d, "attention")["method"], "dcp");
+    let before = std::fs::read(d.join("test/000006/aerosol/attention/000000.exr")).unwrap();
+    // the same method again: nothing to do, fine
+    ra6d(&[
+        "dehaze",
+        "--dataset",
+        s(d),
+        "--method",
+        "dcp",
+        "--split",
+        "test",
+        "-q",
+    ])
+    .expect_code(0);
+    // another method: refused, one message naming the record and both makers, maps kept
+    let r = ra6d(&[
+        "dehaze",
+        "--dataset",
+        s(d),
+        "--method",
+        "cap",
+        "--split",
+        "test",
+    ]);
+    r.expect_code(2);
+    assert_eq!(r.stderr.lines().count(), 1, "{}", r.stderr);
+    for n in [".ra6d/restored.json", "dcp", "cap", "--force"] {
+        assert!(r.stderr.contains(n), "{n:?} not in {}", r.stderr);
+    }
+    assert_eq!(
+        std::fs::read(d.join("test/000006/aerosol/attention/000000.exr")).unwrap(),
+        before
+    );
+    // consumers say whose maps they used, on stderr and in their JSON
+    let q = ra6d(&[
+        "quality",
+        "--dataset",
+        s(d),
+        "--split",
+        "test",
+        "--format",
+        "json",
+    ]);
+    q.expect_code(0);
+    assert!(
+        q.stderr.contains("restored maps: dcp (1 scene)"),
+        "{}",
+        q.stderr
+    );
+    let v: serde_json::Value = serde_json::from_str(&q.stdout).unwrap();
+    assert_eq!(v["restored_by"][0]["made_by"]["method"], "dcp");
+    let c = ra6d(&[
+        "correlate",
+        "--dataset",
+        s(d),
+        "--split",
+        "test",
+        "--format",
+        "json",
+        "--bootstrap",
+        "0",
+    ]);
+    c.expect_code(0);
+    assert!(
+        c.stderr.contains("attention maps: dcp (1 scene)"),
+        "{}",
+        c.stderr
+    );
+    let v: serde_json::Value = serde_json::from_str(&c.stdout).unwrap();
+    assert_eq!(v["settings"]["attention"], "files");
+    assert_eq!(v["settings"]["attention_by"][0]["made_by"]["method"], "dcp");
+    assert_eq!(v["settings"]["missing"], "literal");
+    assert_eq!(v["settings"]["split"], "test");
+    // AGPs record the maps they were built from
+    let a = ra6d(&["agp", "--dataset", s(d), "--split", "test"]);
+    a.expect_code(0);
+    assert!(a.stderr.contains("attention maps: dcp"), "{}", a.stderr);
+    assert_eq!(record(d, "agp")["inputs"]["attention"]["method"], "dcp");
+    // --force replaces the maps, and the AGPs built from the old ones are refused next
+    ra6d(&[
+        "dehaze",
+        "--dataset",
+        s(d),
+        "--method",
+        "cap",
+        "--split",
+        "test",
+        "--force",
+        "-q",
+    ])
+    .expect_code(0);
+    assert_eq!(record(d, "restored")["method"], "cap");
+    let a = ra6d(&["agp", "--dataset", s(d), "--split", "test"]);
+    a.expect_code(2);
+    assert!(a.stderr.contains(".ra6d/agp.json"), "{}", a.stderr);
+    ra6d(&["agp", "--dataset", s(d), "--split", "test", "--force", "-q"]).expect_code(0);
+    assert_eq!(record(d, "agp")["inputs"]["restored"]["method"], "cap");
+}
+
+#[test]
+fn maps_without_a_record_are_not_taken_for_a_method() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path();
+    small_paired(d);
+    ra6d(&[
+        "dehaze",
+        "--dataset",
+        s(d),
+        "--method",
+        "dcp",
+        "--split",
+        "test",
+        "-q",
+    ])
+    .expect_code(0);
+    // maps of an older ra6d: no record
+    for n in ["restored", "attention"] {
+        std::fs::remove_file(d.join(format!("test/000006/.ra6d/{n}.json"))).unwrap();
+    }
+    let r = ra6d(&[
+        "dehaze",
+        "--dataset",
+        s(d),
+        "--method",
+        "dcp",
+        "--split",
+        "test",
+    ]);
+    r.expect_code(2);
+    assert!(r.stderr.contains("no record"), "{}", r.stderr);
+    let q = ra6d(&["quality", "--dataset", s(d), "--split", "test"]);
+    q.expect_code(0);
+    assert!(
+        q.stderr.contains("restored maps: no record (1 scene)"),
+        "{}",
+        q.stderr
+    );
+}
