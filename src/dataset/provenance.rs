@@ -134,10 +134,7 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 }
 
 /// The distinct scenes of the frames `keep` selects, in order.
-pub fn scenes_of<'a>(
-    frames: &'a [super::FrameRef],
-    keep: impl Fn(usize) -> bool,
-) -> Vec<&'a Scene> {
+pub fn scenes_of(frames: &[super::FrameRef], keep: impl Fn(usize) -> bool) -> Vec<&Scene> {
     let mut scenes: Vec<&Scene> = Vec::new();
     for (i, f) in frames.iter().enumerate() {
         if keep(i) && !scenes.iter().any(|s| s.id == f.scene.id) {
