@@ -305,8 +305,11 @@ fn row(
     }
 }
 
-/// Runs the analysis over the split's scenes whose target is one of `cfg.objects`.
-pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -> Result<Report> {
+/// One frame to analyse: object index, scene, image, depth scale.
+type Job = (usize, Scene, u32, f64);
+
+/// The frames of the analysis, in report order, and each one's id within its object.
+fn plan(ds: &Dataset, cfg: &CorrelateConfig) -> Result<(Vec<Job>, Vec<usize>)> {
     if cfg.bins < 2 {
         return Err(Error::Usage(format!(
             "--bins: expected at least 2 levels, got {}",
@@ -318,7 +321,7 @@ pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -
         "correlate compares each aerosol depth with its clean twin",
     )?;
     // frames per object: (scene, im, depth_scale)
-    let mut jobs: Vec<(usize, Scene, u32, f64)> = Vec::new();
+    let mut jobs: Vec<Job> = Vec::new();
     let mut scale: Option<f64> = None;
     for scene in ds.scenes(&cfg.split)? {
         let gt = bop::read_scene_gt(&scene.gt_path())?;
@@ -362,20 +365,334 @@ pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -
     if counters.iter().sum::<usize>() > usize::from(u16::MAX) {
         return Err(Error::Usage("correlate pools at most 65,535 frames".into()));
     }
-    progress.start(jobs.len() as u64, "frames");
-    let loaded: Vec<Result<FrameSamples>> = jobs
+    Ok((jobs, ids))
+}
+
+/// Loads the frames `keep` selects (by index in the plan).
+fn load_jobs(
+    jobs: &[Job],
+    ids: &[usize],
+    keep: &dyn Fn(usize) -> bool,
+    cfg: &CorrelateConfig,
+    progress: &dyn Progress,
+) -> Result<Vec<(usize, FrameSamples)>> {
+    let chosen: Vec<usize> = (0..jobs.len()).filter(|&i| keep(i)).collect();
+    progress.start(chosen.len() as u64, "frames");
+    let loaded: Vec<Result<(usize, FrameSamples)>> = chosen
         .par_iter()
-        .zip(&ids)
-        .map(|((_, scene, im, scale), &id)| {
-            let r = load_frame(scene, *im, *scale, cfg, id as u16);
+        .map(|&i| {
+            let (_, scene, im, scale) = &jobs[i];
+            let r = load_frame(scene, *im, *scale, cfg, ids[i] as u16).map(|f| (i, f));
             progress.inc(1);
             r
         })
         .collect();
     progress.finish();
+    loaded.into_iter().collect()
+}
+
+/// Fingerprint of a plan: its frames and their objects, in order.
+fn plan_fingerprint(jobs: &[Job]) -> String {
+    let parts: Vec<u64> = jobs
+        .iter()
+        .flat_map(|(oi, sc, im, _)| [*oi as u64, u64::from(sc.id), u64::from(*im)])
+        .collect();
+    format!("{:016x}", crate::seed::hash(0x636f_7272, &parts))
+}
+
+/// What a partial result was made for: the analysis settings that change the samples,
+/// the plan (every frame, in order, by fingerprint) and the frames it holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartialHeader {
+    /// [`PARTIAL_SCHEMA_VERSION`].
+    pub schema_version: u32,
+    /// Split.
+    pub split: String,
+    /// Objects (ids), in report order.
+    pub objects: Vec<u32>,
+    /// `files` or `target`.
+    pub attention: String,
+    /// `literal` or `exclude`.
+    pub missing: String,
+    /// Attention levels.
+    pub bins: usize,
+    /// Frames of the whole plan.
+    pub jobs: usize,
+    /// Fingerprint of the whole plan.
+    pub plan: String,
+    /// The frames held (indices into the plan).
+    pub frames: Vec<usize>,
+}
+
+/// Version of the partial-result file.
+pub const PARTIAL_SCHEMA_VERSION: u32 = 1;
+
+const PARTIAL_MAGIC: &[u8] = b"ra6d-correlate-partial\n";
+
+impl PartialHeader {
+    fn new(cfg: &CorrelateConfig, jobs: &[Job], frames: Vec<usize>) -> Self {
+        PartialHeader {
+            schema_version: PARTIAL_SCHEMA_VERSION,
+            split: cfg.split.clone(),
+            objects: cfg.objects.clone(),
+            attention: match cfg.source {
+                AttentionSource::Files => "files",
+                AttentionSource::Target => "target",
+            }
+            .into(),
+            missing: match cfg.missing {
+                Missing::Literal => "literal",
+                Missing::Exclude => "exclude",
+            }
+            .into(),
+            bins: cfg.bins,
+            jobs: jobs.len(),
+            plan: plan_fingerprint(jobs),
+            frames,
+        }
+    }
+}
+
+/// A shard's partial result: its frames' samples, exactly what one run would pool.
+#[derive(Debug, Clone)]
+pub struct Partial {
+    /// What it was made for.
+    pub header: PartialHeader,
+    /// (index in the plan, samples) of each frame.
+    pub frames: Vec<(usize, FrameSamples)>,
+}
+
+impl Partial {
+    /// Writes the partial atomically: a magic line, the JSON header's length (u64 LE)
+    /// and bytes, then per frame its samples, binned sums and density (little-endian).
+    pub fn write(&self, path: &std::path::Path) -> Result<()> {
+        let mut b: Vec<u8> = PARTIAL_MAGIC.to_vec();
+        let h = serde_json::to_vec(&self.header)
+            .map_err(|e| Error::invalid(path, "header", e.to_string()))?;
+        b.extend((h.len() as u64).to_le_bytes());
+        b.extend(h);
+        let put = |b: &mut Vec<u8>, v: u64| b.extend(v.to_le_bytes());
+        for (_, f) in &self.frames {
+            for v in [&f.scene, &f.object] {
+                put(&mut b, v.len() as u64);
+                for &x in v.iter() {
+                    put(&mut b, x);
+                }
+            }
+            for bins in [&f.scene_bins, &f.object_bins] {
+                put(&mut b, bins.raw().len() as u64);
+                for &(n, sa, se) in bins.raw() {
+                    put(&mut b, n);
+                    put(&mut b, sa.to_bits());
+                    put(&mut b, se.to_bits());
+                }
+            }
+            put(&mut b, f.density.counts.len() as u64);
+            for &c in &f.density.counts {
+                put(&mut b, c);
+            }
+        }
+        crate::io::write_bytes_atomic(path, &b)
+    }
+
+    /// Reads a partial written by [`Partial::write`]; anything else is an error naming
+    /// the file.
+    pub fn read(path: &std::path::Path) -> Result<Partial> {
+        let bytes = crate::io::read_bytes(path)?;
+        let bad = |what: &str| {
+            Error::invalid(
+                path,
+                "partial",
+                format!("{what} (not a `ra6d correlate --partial` file, or truncated)"),
+            )
+        };
+        let rest = bytes
+            .strip_prefix(PARTIAL_MAGIC)
+            .ok_or_else(|| bad("no header"))?;
+        let mut at = 0usize;
+        let mut get = |n: usize| -> Result<&[u8]> {
+            let s = rest.get(at..at + n).ok_or_else(|| bad("ends early"))?;
+            at += n;
+            Ok(s)
+        };
+        fn u64_of(s: &[u8]) -> u64 {
+            u64::from_le_bytes(s.try_into().expect("8 bytes"))
+        }
+        let hl = u64_of(get(8)?) as usize;
+        if hl > rest.len() {
+            return Err(bad("header length beyond the file"));
+        }
+        let header: PartialHeader = serde_json::from_slice(get(hl)?)
+            .map_err(|e| Error::invalid(path, "header", e.to_string()))?;
+        if header.schema_version != PARTIAL_SCHEMA_VERSION {
+            return Err(Error::invalid(
+                path,
+                "schema_version",
+                format!(
+                    "expected {PARTIAL_SCHEMA_VERSION}, got {}",
+                    header.schema_version
+                ),
+            ));
+        }
+        let mut frames = Vec::with_capacity(header.frames.len());
+        for &i in &header.frames {
+            let mut vecs = Vec::with_capacity(2);
+            for _ in 0..2 {
+                let n = u64_of(get(8)?) as usize;
+                let raw = get(n.checked_mul(8).ok_or_else(|| bad("huge count"))?)?;
+                vecs.push(raw.chunks_exact(8).map(u64_of).collect::<Vec<u64>>());
+            }
+            let mut binners = Vec::with_capacity(2);
+            for _ in 0..2 {
+                let n = u64_of(get(8)?) as usize;
+                if n != header.bins.max(2) {
+                    return Err(bad("levels differ from the header"));
+                }
+                let raw = get(n * 24)?;
+                binners.push(Binner::from_raw(
+                    raw.chunks_exact(24)
+                        .map(|c| {
+                            (
+                                u64_of(&c[..8]),
+                                f64::from_bits(u64_of(&c[8..16])),
+                                f64::from_bits(u64_of(&c[16..])),
+                            )
+                        })
+                        .collect(),
+                ));
+            }
+            let mut density = Density::new();
+            let n = u64_of(get(8)?) as usize;
+            if n != density.counts.len() {
+                return Err(bad("density size differs"));
+            }
+            let raw = get(n * 8)?;
+            density.counts = raw.chunks_exact(8).map(u64_of).collect();
+            let object_bins = binners.pop().expect("two");
+            let scene_bins = binners.pop().expect("two");
+            let object = vecs.pop().expect("two");
+            let scene = vecs.pop().expect("two");
+            frames.push((
+                i,
+                FrameSamples {
+                    scene,
+                    object,
+                    scene_bins,
+                    object_bins,
+                    density,
+                },
+            ));
+        }
+        if at != rest.len() {
+            return Err(bad("bytes after the last frame"));
+        }
+        Ok(Partial { header, frames })
+    }
+}
+
+/// Runs the analysis over the split's scenes whose target is one of `cfg.objects`.
+pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -> Result<Report> {
+    let (jobs, ids) = plan(ds, cfg)?;
+    let frames = load_jobs(&jobs, &ids, &|_| true, cfg, progress)?;
+    aggregate(ds, cfg, &jobs, frames)
+}
+
+/// One shard's part of the analysis (`correlate --shard I/N --partial FILE`): the
+/// samples of its frames, which [`merge`] combines into exactly the one-run report.
+pub fn correlate_partial(
+    ds: &Dataset,
+    cfg: &CorrelateConfig,
+    shard: crate::progress::Shard,
+    progress: &dyn Progress,
+) -> Result<Partial> {
+    let (jobs, ids) = plan(ds, cfg)?;
+    let frames = load_jobs(&jobs, &ids, &|i| shard.keeps(i), cfg, progress)?;
+    Ok(Partial {
+        header: PartialHeader::new(cfg, &jobs, frames.iter().map(|f| f.0).collect()),
+        frames,
+    })
+}
+
+/// Combines the partial results of shards (any order) into the one-run report: the same
+/// numbers bit for bit. The partials must be of this dataset's plan under the same
+/// settings (bootstrap replicates and seed may be chosen here), and cover every frame
+/// once.
+pub fn merge(
+    ds: &Dataset,
+    cfg: &CorrelateConfig,
+    parts: Vec<(std::path::PathBuf, Partial)>,
+) -> Result<Report> {
+    let (jobs, _) = plan(ds, cfg)?;
+    let want = PartialHeader::new(cfg, &jobs, Vec::new());
+    let mut slots: Vec<Option<FrameSamples>> = vec![None; jobs.len()];
+    for (path, p) in parts {
+        let mut h = p.header.clone();
+        h.frames.clear();
+        if h != want {
+            return Err(Error::invalid(
+                &path,
+                "settings",
+                format!(
+                    "made for another analysis (split {}, objects {:?}, attention {}, missing {}, {} levels, {} frames, plan {}) than this one (split {}, objects {:?}, attention {}, missing {}, {} levels, {} frames, plan {})",
+                    h.split, h.objects, h.attention, h.missing, h.bins, h.jobs, h.plan,
+                    want.split, want.objects, want.attention, want.missing, want.bins, want.jobs, want.plan
+                ),
+            ));
+        }
+        for (i, f) in p.frames {
+            if i >= slots.len() {
+                return Err(Error::invalid(
+                    &path,
+                    "frames",
+                    format!("frame {i} beyond the plan's {}", slots.len()),
+                ));
+            }
+            if slots[i].is_some() {
+                let (_, sc, im, _) = &jobs[i];
+                return Err(Error::invalid(
+                    &path,
+                    "frames",
+                    format!(
+                        "scene {} image {im} is in another partial too (shards overlap)",
+                        sc.id
+                    ),
+                ));
+            }
+            slots[i] = Some(f);
+        }
+    }
+    let missing: Vec<String> = slots
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| f.is_none())
+        .take(3)
+        .map(|(i, _)| format!("scene {} image {}", jobs[i].1.id, jobs[i].2))
+        .collect();
+    if !missing.is_empty() {
+        let n = slots.iter().filter(|f| f.is_none()).count();
+        return Err(Error::Usage(format!(
+            "correlate --merge: {n} frame(s) in no partial (e.g. {}): a shard is missing",
+            missing.join(", ")
+        )));
+    }
+    let frames = slots
+        .into_iter()
+        .enumerate()
+        .map(|(i, f)| (i, f.expect("checked")))
+        .collect();
+    aggregate(ds, cfg, &jobs, frames)
+}
+
+/// The rows of the report from every frame of the plan (in plan order).
+fn aggregate(
+    ds: &Dataset,
+    cfg: &CorrelateConfig,
+    jobs: &[Job],
+    loaded: Vec<(usize, FrameSamples)>,
+) -> Result<Report> {
     let mut per_object: Vec<Vec<FrameSamples>> = vec![Vec::new(); cfg.objects.len()];
-    for ((oi, ..), f) in jobs.iter().zip(loaded) {
-        per_object[*oi].push(f?);
+    for (i, f) in loaded {
+        per_object[jobs[i].0].push(f);
     }
     let mut scene_rows = Vec::new();
     let mut object_rows = Vec::new();
@@ -427,7 +744,7 @@ pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -
         AttentionSource::Files => {
             let scenes: Vec<&Scene> = {
                 let mut v: Vec<&Scene> = Vec::new();
-                for (_, sc, _, _) in &jobs {
+                for (_, sc, _, _) in jobs {
                     if !v.iter().any(|s| s.id == sc.id) {
                         v.push(sc);
                     }

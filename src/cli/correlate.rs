@@ -3,6 +3,7 @@
 use super::{Status, Ui};
 use ra6d::correlate::{correlate, AttentionSource, CorrelateConfig, Missing, Report};
 use ra6d::report::{Align, Cell, Table, TableFormat};
+use std::path::PathBuf;
 
 /// Spearman correlation between attention and depth error e = |D_aerosol − D_clean| (the
 /// paper's Fig. 2), per object and pooled, over whole scenes and inside the target masks.
@@ -35,6 +36,14 @@ pub struct Args {
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
+    /// With --shard: write this shard's samples to FILE (nothing on stdout), for
+    /// `correlate --merge`.
+    #[arg(long, value_name = "FILE")]
+    partial: Option<PathBuf>,
+    /// Combine the shards' --partial files into the one-run report (the same numbers bit
+    /// for bit); the other settings must be the shards'.
+    #[arg(long, value_name = "FILE", num_args = 1.., conflicts_with = "partial")]
+    merge: Vec<PathBuf>,
     /// Also draw the binned curves and the attention/error density (.png or .svg).
     #[arg(long, value_name = "FILE")]
     plot: Option<std::path::PathBuf>,
@@ -136,7 +145,35 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             );
         }
     }
-    let rep = correlate(&ds, &cfg, &bar)?;
+    let shard = args.select.shard;
+    if let Some(p) = &args.partial {
+        let part = ra6d::correlate::correlate_partial(&ds, &cfg, shard, &bar)?;
+        part.write(p)?;
+        ui.info(format!(
+            "wrote {} ({} of {} frames; combine the shards with `ra6d correlate --merge`)",
+            p.display(),
+            part.frames.len(),
+            part.header.jobs
+        ));
+        return Ok(Status::Ok);
+    }
+    if shard.count > 1 && args.merge.is_empty() {
+        anyhow::bail!(
+            "--shard {}/{}: a shard's part of the analysis is written with --partial FILE and combined with --merge",
+            shard.index,
+            shard.count
+        );
+    }
+    let rep = if args.merge.is_empty() {
+        correlate(&ds, &cfg, &bar)?
+    } else {
+        let parts = args
+            .merge
+            .iter()
+            .map(|f| Ok((f.clone(), ra6d::correlate::Partial::read(f)?)))
+            .collect::<ra6d::Result<Vec<_>>>()?;
+        ra6d::correlate::merge(&ds, &cfg, parts)?
+    };
     if cfg.source == AttentionSource::Files {
         let frames = ds.frames(&cfg.split, &cfg.objects)?;
         let scenes = ra6d::dataset::provenance::scenes_of(&frames, |_| true);

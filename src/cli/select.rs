@@ -15,8 +15,9 @@ pub struct Selection {
     /// Objects whose frames to use (names or ids); default all.
     #[arg(long, value_name = "LIST")]
     pub objects: Option<String>,
-    /// Process only part I of N of the frames (frame k when k mod N = I), e.g. for a
-    /// Slurm array; outputs merge by file.
+    /// Process only part I of N of the frames (0-based: frame k when k mod N = I), e.g.
+    /// `--shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT` in a Slurm array; outputs
+    /// merge by file.
     #[arg(long, value_name = "I/N", default_value = "0/1")]
     pub shard: ra6d::progress::Shard,
 }

@@ -98,6 +98,16 @@ impl Binner {
         s.2 += error_mm;
     }
 
+    /// The raw sums per level: pixels, Σ attention, Σ error (for partial results).
+    pub fn raw(&self) -> &[(u64, f64, f64)] {
+        &self.sums
+    }
+
+    /// A binner from [`Binner::raw`] sums.
+    pub fn from_raw(sums: Vec<(u64, f64, f64)>) -> Self {
+        Binner { sums }
+    }
+
     /// Merges another binner with the same number of levels.
     pub fn merge(&mut self, o: &Binner) {
         for (a, b) in self.sums.iter_mut().zip(&o.sums) {

@@ -1,5 +1,5 @@
 //! Derived maps record who made them: a run with another method is refused unless
-//! forced, and consumers say whose maps they used.
+//! forced, and consumers say whose maps they used. `correlate`'s shards merge exactly.
 
 use crate::util::{ra6d, s};
 use std::path::Path;
@@ -179,4 +179,91 @@ fn maps_without_a_record_are_not_taken_for_a_method() {
         "{}",
         q.stderr
     );
+}
+
+#[test]
+fn correlate_shards_merge_into_the_one_run_report_bit_for_bit() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path();
+    ra6d(&[
+        "synth",
+        "--out",
+        s(d),
+        "--objects",
+        "cat,glue",
+        "--frames",
+        "3",
+        "--splits",
+        "test",
+        "-q",
+    ])
+    .expect_code(0);
+    let base = [
+        "correlate",
+        "--dataset",
+        s(d),
+        "--attention",
+        "target",
+        "--format",
+        "json",
+        "--bootstrap",
+        "50",
+    ];
+    let one = ra6d(&base);
+    one.expect_code(0);
+    let parts: Vec<std::path::PathBuf> = (0..3).map(|i| d.join(format!("part{i}.bin"))).collect();
+    let part = |i: usize| parts[i].as_path();
+    for i in 0..3 {
+        let shard = format!("{i}/3");
+        let mut a = base.to_vec();
+        a.extend(["--shard", &shard, "--partial", s(part(i)), "-q"]);
+        let r = ra6d(&a);
+        r.expect_code(0);
+        assert_eq!(r.stdout, "", "a partial run prints no report");
+    }
+    // any order
+    let mut a = base.to_vec();
+    a.extend(["--merge", s(part(2)), s(part(0)), s(part(1))]);
+    let merged = ra6d(&a);
+    merged.expect_code(0);
+    assert_eq!(merged.stdout, one.stdout);
+    // a missing shard, an overlap, or a shard without --partial: refused
+    let mut a = base.to_vec();
+    a.extend(["--merge", s(part(0)), s(part(1))]);
+    let r = ra6d(&a);
+    r.expect_code(2);
+    assert!(r.stderr.contains("a shard is missing"), "{}", r.stderr);
+    let mut a = base.to_vec();
+    a.extend(["--merge", s(part(0)), s(part(0)), s(part(1)), s(part(2))]);
+    let r = ra6d(&a);
+    r.expect_code(2);
+    assert!(r.stderr.contains("overlap"), "{}", r.stderr);
+    let mut a = base.to_vec();
+    a.extend(["--shard", "1/3"]);
+    ra6d(&a).expect_code(2);
+    // other settings than the shards': refused, naming the file
+    let mut a = vec![
+        "correlate",
+        "--dataset",
+        s(d),
+        "--attention",
+        "target",
+        "--missing",
+        "exclude",
+    ];
+    a.extend(["--merge", s(part(0)), s(part(1)), s(part(2))]);
+    let r = ra6d(&a);
+    r.expect_code(2);
+    assert!(
+        r.stderr.contains("part0.bin") && r.stderr.contains("another analysis"),
+        "{}",
+        r.stderr
+    );
+    // not a partial file
+    std::fs::write(part(1), b"hello").unwrap();
+    let mut a = base.to_vec();
+    a.extend(["--merge", s(part(0)), s(part(1)), s(part(2))]);
+    let r = ra6d(&a);
+    r.expect_code(2);
+    assert!(r.stderr.contains("part1.bin"), "{}", r.stderr);
 }
