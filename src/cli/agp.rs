@@ -16,10 +16,10 @@ pub struct Args {
     #[command(flatten)]
     select: super::select::Selection,
     /// Points per cloud (FFB6D: 12,800).
-    #[arg(long, default_value_t = 12_800)]
+    #[arg(long, default_value_t = 12_800, value_parser = super::range::at_least(1))]
     points: usize,
     /// Seed of the point choice.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = super::range::at_least_u64(0))]
     seed: u64,
     /// Colour: the restored image, or the raw aerosol RGB (no-dehaze ablation).
     #[arg(long, value_enum, default_value_t = Rgb::Restored)]

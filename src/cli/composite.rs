@@ -19,7 +19,7 @@ use std::path::PathBuf;
 #[command(long_about)]
 pub struct Args {
     /// The dataset of the training frames (read only).
-    #[arg(long)]
+    #[arg(long, default_value = ".")]
     dataset: PathBuf,
     /// Its split.
     #[arg(long, default_value = "train")]
@@ -37,13 +37,13 @@ pub struct Args {
     #[arg(long)]
     out_split: Option<String>,
     /// Composites per training frame (each on another background).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = super::range::at_least(1))]
     copies: usize,
     /// Fewest visible share of a pasted object's silhouette.
-    #[arg(long, default_value_t = 0.3)]
+    #[arg(long, default_value_t = 0.3, value_parser = super::range::fraction)]
     min_visib: f64,
     /// Seed.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = super::range::at_least_u64(0))]
     seed: u64,
 }
 

@@ -25,13 +25,13 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = MissingArg::Literal)]
     missing: MissingArg,
     /// Attention levels of the binned coefficient.
-    #[arg(long, default_value_t = 11)]
+    #[arg(long, default_value_t = 11, value_parser = super::range::at_least(2))]
     bins: usize,
     /// Bootstrap replicates (frames resampled).
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = super::range::at_least(0))]
     bootstrap: usize,
     /// Bootstrap seed.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = super::range::at_least_u64(0))]
     seed: u64,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]

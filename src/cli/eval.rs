@@ -36,7 +36,7 @@ pub struct Args {
     #[arg(long, value_name = "LIST")]
     objects: Option<String>,
     /// Correct when the error is below this fraction of the object diameter.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, value_parser = super::range::positive)]
     threshold: f64,
     /// Objects to score with ADD-S even without symmetries in models_info.json.
     #[arg(long, value_name = "LIST")]
@@ -45,7 +45,7 @@ pub struct Args {
     #[arg(long, value_name = "N")]
     model_points: Option<usize>,
     /// Seed of the --model-points sample.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = super::range::at_least_u64(0))]
     seed: u64,
     /// Write one CSV row per GT instance (both ADD and ADD-S) to this file.
     #[arg(long, value_name = "FILE")]
@@ -58,18 +58,11 @@ pub struct Args {
     /// as BOP's test targets do; estimates of the others are ignored. Unused where the
     /// dataset has BOP's test_targets_bop19.json and the split is a test split: that file
     /// says which instances are scored.
-    #[arg(long, default_value_t = 0.1, value_parser = fraction)]
+    #[arg(long, default_value_t = 0.1, value_parser = super::range::fraction)]
     min_visib: f64,
     /// Output format of the summary.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
-}
-
-fn fraction(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
-        _ => Err(format!("expected a number in [0, 1], got {s}")),
-    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -119,7 +112,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         None => ds.models.keys().copied().collect(),
     };
     let symmetric = match &args.symmetric {
-        Some(s) => ds.resolve_objects(s)?,
+        Some(s) => ds.resolve_objects_in(s, "--symmetric")?,
         None => Vec::new(),
     };
     let files = if args.predictions.is_empty() {

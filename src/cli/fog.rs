@@ -21,7 +21,7 @@ use std::path::PathBuf;
 #[command(long_about)]
 pub struct Args {
     /// The plain BOP dataset (read only).
-    #[arg(long)]
+    #[arg(long, default_value = ".")]
     dataset: PathBuf,
     /// The paired dataset to write (outside --dataset).
     #[arg(long)]
@@ -30,7 +30,7 @@ pub struct Args {
     #[arg(long)]
     splits: Option<String>,
     /// Global seed.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = super::range::at_least_u64(0))]
     seed: u64,
     /// Global aerosol density multiplier (overrides the params file's `density`).
     #[arg(long)]

@@ -30,7 +30,7 @@ pub struct Args {
     #[arg(long, value_name = "SCENE_DIR", conflicts_with = "dataset")]
     scene: Option<PathBuf>,
     /// The dataset folder.
-    #[arg(long)]
+    #[arg(long, default_value = ".")]
     dataset: Option<PathBuf>,
     /// The split (with --dataset).
     #[arg(long, default_value = "test")]
@@ -48,7 +48,7 @@ pub struct Args {
     #[arg(long)]
     points: Option<usize>,
     /// Seed of the point draw.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = super::range::at_least_u64(0))]
     seed: u64,
     /// Refine every estimate against the frame's depth afterwards (`ra6d refine`'s
     /// robust ICP, unweighted). The refinement time is added to each image's time.

@@ -22,10 +22,10 @@ pub struct Args {
     #[arg(long = "as", value_enum, default_value_t = Kind::Auto)]
     kind: Kind,
     /// Millimetres per depth unit, for depth statistics.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = super::range::positive)]
     depth_scale: f64,
     /// Output format.
-    #[arg(long, value_enum, default_value_t = Format::Text)]
+    #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
 }
 
@@ -42,7 +42,9 @@ enum Kind {
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum Format {
-    Text,
+    /// One line per file (`text` is accepted too).
+    #[value(alias = "text")]
+    Table,
     Json,
 }
 
@@ -170,7 +172,7 @@ pub fn run(args: Args, _ui: Ui) -> anyhow::Result<Status> {
                 format!("{v}\n")
             })
             .collect(),
-        Format::Text => described.iter().map(line).collect(),
+        Format::Table => described.iter().map(line).collect(),
     };
     super::print_stdout(&text)?;
     Ok(Status::Ok)

@@ -128,9 +128,72 @@ impl Ui {
     }
 }
 
-/// Parses the command line.
+/// Parses the command line. Negative numbers are taken as values (so that `--frames -1`
+/// is refused by the flag's range, not as an unknown flag `-1`).
 pub fn parse() -> Result<Cli, clap::Error> {
-    Cli::try_parse()
+    use clap::{CommandFactory, FromArgMatches};
+    let cmd = Cli::command().mut_subcommands(|c| c.allow_negative_numbers(true));
+    Cli::from_arg_matches(&cmd.try_get_matches()?)
+}
+
+/// Value ranges of numeric flags, one message for all: "expected RANGE, got VALUE"
+/// (clap puts the flag in front).
+pub mod range {
+    /// A whole number ≥ `min`.
+    pub fn at_least(min: usize) -> impl Fn(&str) -> Result<usize, String> + Clone + Send + Sync {
+        move |s: &str| match s.trim().parse::<i128>() {
+            Ok(v) if v >= min as i128 && v <= usize::MAX as i128 => Ok(v as usize),
+            _ => Err(format!("expected a whole number ≥ {min}, got {s}")),
+        }
+    }
+
+    /// A whole number ≥ `min`, as u32.
+    pub fn at_least_u32(min: u32) -> impl Fn(&str) -> Result<u32, String> + Clone + Send + Sync {
+        move |s: &str| match s.trim().parse::<i128>() {
+            Ok(v) if v >= i128::from(min) && v <= i128::from(u32::MAX) => Ok(v as u32),
+            _ => Err(format!("expected a whole number ≥ {min}, got {s}")),
+        }
+    }
+
+    /// A whole number ≥ `min`, as u64.
+    pub fn at_least_u64(min: u64) -> impl Fn(&str) -> Result<u64, String> + Clone + Send + Sync {
+        move |s: &str| match s.trim().parse::<i128>() {
+            Ok(v) if v >= i128::from(min) && v <= i128::from(u64::MAX) => Ok(v as u64),
+            _ => Err(format!("expected a whole number ≥ {min}, got {s}")),
+        }
+    }
+
+    /// A number > 0.
+    pub fn positive(s: &str) -> Result<f64, String> {
+        match s.trim().parse::<f64>() {
+            Ok(v) if v > 0.0 && v.is_finite() => Ok(v),
+            _ => Err(format!("expected a number > 0, got {s}")),
+        }
+    }
+
+    /// A number ≥ 0.
+    pub fn non_negative(s: &str) -> Result<f64, String> {
+        match s.trim().parse::<f64>() {
+            Ok(v) if v >= 0.0 && v.is_finite() => Ok(v),
+            _ => Err(format!("expected a number ≥ 0, got {s}")),
+        }
+    }
+
+    /// A number in (0, 1].
+    pub fn share(s: &str) -> Result<f64, String> {
+        match s.trim().parse::<f64>() {
+            Ok(v) if v > 0.0 && v <= 1.0 => Ok(v),
+            _ => Err(format!("expected a number in (0, 1], got {s}")),
+        }
+    }
+
+    /// A number in [0, 1].
+    pub fn fraction(s: &str) -> Result<f64, String> {
+        match s.trim().parse::<f64>() {
+            Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
+            _ => Err(format!("expected a number in [0, 1], got {s}")),
+        }
+    }
 }
 
 /// Runs the parsed command.

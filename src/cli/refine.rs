@@ -51,10 +51,10 @@ pub struct Args {
     #[arg(long, value_delimiter = ',', default_values_t = RefineConfig::default().levels)]
     levels: Vec<f64>,
     /// Gauss–Newton steps per width.
-    #[arg(long, default_value_t = RefineConfig::default().iterations)]
+    #[arg(long, default_value_t = RefineConfig::default().iterations, value_parser = super::range::at_least(1))]
     iterations: usize,
     /// Surface samples per model.
-    #[arg(long, default_value_t = RefineConfig::default().samples)]
+    #[arg(long, default_value_t = RefineConfig::default().samples, value_parser = super::range::at_least(1))]
     samples: usize,
     /// Estimate rotations that are not orthonormal are replaced by the nearest rotation.
     #[arg(long)]

@@ -41,7 +41,7 @@ pub struct Args {
     predictions: PathBuf,
     /// Image ids to draw in every scene: `all`, a list `0,5,10`, ranges `0-9`, or a mix;
     /// default the first frame of each scene.
-    #[arg(long, value_name = "SPEC", value_parser = parse_frames)]
+    #[arg(long = "im-ids", alias = "frames", value_name = "SPEC", value_parser = parse_frames)]
     frames: Option<FrameSpec>,
     /// Objects to draw, by name or id (cat,glue,16); default all.
     #[arg(long, value_name = "LIST")]
@@ -54,7 +54,7 @@ pub struct Args {
     #[arg(long, value_enum)]
     condition: Option<ConditionArg>,
     /// Downscale factor of the written image.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, default_value_t = 1, value_parser = super::range::at_least_u32(1))]
     scale: u32,
     /// Replace rotations that are not orthonormal, estimated or ground truth, by the
     /// nearest rotation (with a warning) instead of refusing the file.
@@ -77,7 +77,7 @@ impl From<ConditionArg> for Condition {
     }
 }
 
-/// Which image ids `--frames` selects.
+/// Which image ids `--im-ids` selects.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum FrameSpec {
     /// Every frame.
@@ -90,6 +90,11 @@ fn parse_frames(s: &str) -> Result<FrameSpec, String> {
     let s = s.trim();
     if s.eq_ignore_ascii_case("all") {
         return Ok(FrameSpec::All);
+    }
+    if s.starts_with('-') {
+        return Err(format!(
+            "expected image ids ≥ 0 (`all`, a list `0,5,10`, ranges `0-9`), got {s}"
+        ));
     }
     let num = |t: &str| {
         t.trim()
@@ -151,7 +156,7 @@ fn select_frames(
                     };
                     return Err(Error::invalid(
                         split_dir,
-                        "--frames",
+                        "--im-ids",
                         format!("{what} of split {split}"),
                     )
                     .into());

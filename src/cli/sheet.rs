@@ -19,10 +19,10 @@ pub struct Args {
     #[arg(long, default_value = "test")]
     split: String,
     /// Frames per scene.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = super::range::at_least(1))]
     frames: usize,
     /// Downscale factor of each tile.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = super::range::at_least(1))]
     scale: usize,
     /// Depth range of the colour map (mm).
     #[arg(long, default_value = "300,1600")]

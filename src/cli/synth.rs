@@ -27,13 +27,13 @@ pub struct Args {
     #[arg(long, default_value = "cat,glue,ballvalve,globevalve")]
     objects: String,
     /// Frames per object per split.
-    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, default_value_t = 100, value_parser = super::range::at_least_u32(1))]
     frames: u32,
     /// Splits to write (train: plain backgrounds, test: cluttered).
     #[arg(long, default_value = "train,test")]
     splits: String,
     /// Global seed.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = super::range::at_least_u64(0))]
     seed: u64,
     /// Image size WIDTHxHEIGHT (intrinsics scale with it).
     #[arg(long, default_value = "640x480")]
@@ -69,7 +69,7 @@ pub struct Args {
     #[arg(long = "symmetric", value_name = "NAME")]
     symmetric: Vec<String>,
     /// Factor turning --mesh units into mm (1000 for metres).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = super::range::positive)]
     mesh_scale: f64,
     /// Render only part I of N of the frames (e.g. a Slurm array); a final run without
     /// --shard keeps every frame and completes the scene JSON files.

@@ -41,7 +41,9 @@ enum Format {
     Markdown,
     Latex,
     Csv,
-    Text,
+    /// Aligned columns for a terminal (`text` is accepted too).
+    #[value(alias = "text")]
+    Table,
 }
 
 fn parse_summaries(text: &str, source: &str) -> anyhow::Result<Vec<EvalSummary>> {
@@ -98,7 +100,7 @@ pub fn run(args: Args, _ui: Ui) -> anyhow::Result<Status> {
         Format::Markdown => TableFormat::Markdown,
         Format::Latex => TableFormat::Latex,
         Format::Csv => TableFormat::Csv,
-        Format::Text => TableFormat::Text,
+        Format::Table => TableFormat::Text,
     };
     super::print_stdout(&report::build(kind, &summaries).render(format))?;
     Ok(Status::Ok)

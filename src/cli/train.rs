@@ -49,22 +49,22 @@ pub struct Args {
     #[arg(long, value_name = "DIR")]
     dehaze_model: Option<PathBuf>,
     /// Epochs.
-    #[arg(long, default_value_t = TrainConfig::default().epochs)]
+    #[arg(long, default_value_t = TrainConfig::default().epochs, value_parser = super::range::at_least(1))]
     epochs: usize,
     /// Frames per step.
-    #[arg(long, default_value_t = TrainConfig::default().batch)]
+    #[arg(long, default_value_t = TrainConfig::default().batch, value_parser = super::range::at_least(1))]
     batch: usize,
     /// Peak learning rate (Adam; short warm-up, cosine decay).
-    #[arg(long, default_value_t = TrainConfig::default().lr)]
+    #[arg(long, default_value_t = TrainConfig::default().lr, value_parser = super::range::positive)]
     lr: f64,
     /// Weight of the keypoint loss.
-    #[arg(long, default_value_t = TrainConfig::default().lambda_kp)]
+    #[arg(long, default_value_t = TrainConfig::default().lambda_kp, value_parser = super::range::non_negative)]
     lambda_kp: f64,
     /// Weight of the distillation loss.
-    #[arg(long, default_value_t = TrainConfig::default().lambda_distill)]
+    #[arg(long, default_value_t = TrainConfig::default().lambda_distill, value_parser = super::range::non_negative)]
     lambda_distill: f64,
     /// Fraction of points (highest attention) the distillation loss uses.
-    #[arg(long, default_value_t = TrainConfig::default().distill_top)]
+    #[arg(long, default_value_t = TrainConfig::default().distill_top, value_parser = super::range::share)]
     distill_top: f64,
     /// No distillation loss.
     #[arg(long)]
@@ -94,10 +94,10 @@ pub struct Args {
     #[arg(long)]
     points: Option<usize>,
     /// Use at most this many frames (evenly spaced; 0: all).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = super::range::at_least(0))]
     max_frames: usize,
     /// Seed.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = super::range::at_least_u64(0))]
     seed: u64,
     /// Compute device: cpu (Flex) or cuda (needs a build with --features cuda).
     #[arg(long, default_value = "cpu")]

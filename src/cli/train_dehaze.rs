@@ -25,30 +25,30 @@ pub struct Args {
     #[arg(long = "split", default_value = "train")]
     splits: Vec<String>,
     /// Epochs.
-    #[arg(long, default_value_t = TrainConfig::default().epochs)]
+    #[arg(long, default_value_t = TrainConfig::default().epochs, value_parser = super::range::at_least(1))]
     epochs: usize,
     /// Optimiser steps per epoch.
-    #[arg(long, default_value_t = TrainConfig::default().steps_per_epoch)]
+    #[arg(long, default_value_t = TrainConfig::default().steps_per_epoch, value_parser = super::range::at_least(1))]
     steps: usize,
     /// Crops per step.
-    #[arg(long, default_value_t = TrainConfig::default().batch)]
+    #[arg(long, default_value_t = TrainConfig::default().batch, value_parser = super::range::at_least(1))]
     batch: usize,
     /// Crop side (px, multiple of 4).
-    #[arg(long, default_value_t = TrainConfig::default().crop)]
+    #[arg(long, default_value_t = TrainConfig::default().crop, value_parser = super::range::at_least(4))]
     crop: usize,
     /// Adam learning rate.
-    #[arg(long, default_value_t = TrainConfig::default().lr)]
+    #[arg(long, default_value_t = TrainConfig::default().lr, value_parser = super::range::positive)]
     lr: f64,
     /// Seed.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = super::range::at_least_u64(0))]
     seed: u64,
     /// Weight of the transmission loss SmoothL1(t̂, e^{−τ}) on pairs whose optical depth
     /// is on disk (`synth`/`fog --write-optical-depth`); 0 turns it off.
-    #[arg(long, default_value_t = TrainConfig::default().transmission_weight)]
+    #[arg(long, default_value_t = TrainConfig::default().transmission_weight, value_parser = super::range::non_negative)]
     transmission_weight: f64,
     /// Weight of the penalty on a transmission-prior model's departure from the prior
     /// (mean squared logit correction); 0 turns it off.
-    #[arg(long, default_value_t = TrainConfig::default().prior_weight)]
+    #[arg(long, default_value_t = TrainConfig::default().prior_weight, value_parser = super::range::non_negative)]
     prior_weight: f64,
     /// The learning rate over the run: `cosine` (decay to 1 % of --lr at the last step)
     /// or `constant`.

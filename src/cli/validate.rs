@@ -13,17 +13,23 @@ use std::path::PathBuf;
 #[derive(Debug, clap::Args)]
 #[command(long_about)]
 pub struct Args {
-    /// The dataset folder (holding models/ and split folders).
-    #[arg(default_value = ".")]
+    /// The dataset folder (holding models/ and split folders); `validate DIR` is short
+    /// for `validate --dataset DIR`.
+    #[arg(default_value = ".", conflicts_with = "dataset")]
     dir: PathBuf,
+    /// The dataset folder.
+    #[arg(long)]
+    dataset: Option<PathBuf>,
     /// Output format.
-    #[arg(long, value_enum, default_value_t = Format::Text)]
+    #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum Format {
-    Text,
+    /// One line per problem (`text` is accepted too).
+    #[value(alias = "text")]
+    Table,
     Json,
 }
 
@@ -42,16 +48,17 @@ struct Report {
 
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let bar = ui.progress();
-    let problems = ra6d::dataset::validate::validate(&args.dir, &bar)?;
+    let dir = args.dataset.clone().unwrap_or_else(|| args.dir.clone());
+    let problems = ra6d::dataset::validate::validate(&dir, &bar)?;
     match args.format {
-        Format::Text => {
+        Format::Table => {
             let text: String = problems.iter().map(|p| format!("{p}\n")).collect();
             super::print_stdout(&text)?;
         }
         Format::Json => {
             let report = Report {
                 schema_version: 1,
-                dataset: args.dir.display().to_string(),
+                dataset: dir.display().to_string(),
                 problems: problems
                     .iter()
                     .map(|p| ProblemRow {
@@ -64,12 +71,12 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         }
     }
     if problems.is_empty() {
-        ui.info(format!("{}: no problems found", args.dir.display()));
+        ui.info(format!("{}: no problems found", dir.display()));
         Ok(Status::Ok)
     } else {
         ui.info(format!(
             "{}: {} problem(s) found",
-            args.dir.display(),
+            dir.display(),
             problems.len()
         ));
         Ok(Status::Failed)

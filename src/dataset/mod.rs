@@ -260,8 +260,9 @@ impl Dataset {
     }
 
     /// Resolves a comma-separated list of object names or ids (`cat,glue,16`) to ids, in
-    /// the order given, without duplicates. Unknown names are an error listing the known.
-    pub fn resolve_objects(&self, spec: &str) -> Result<Vec<u32>> {
+    /// the order given, without duplicates. Unknown names are an error listing the known,
+    /// blaming the list `what` (the option or field it came from, e.g. `--objects`).
+    pub fn resolve_objects_in(&self, spec: &str, what: &str) -> Result<Vec<u32>> {
         let mut ids = Vec::new();
         for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
             let by_name = self
@@ -281,7 +282,7 @@ impl Dataset {
                             .collect();
                         return Err(Error::invalid(
                             self.models_info_path(),
-                            "--objects",
+                            what,
                             format!(
                                 "unknown object \"{item}\"; known objects: {}",
                                 known.join(", ")
@@ -295,9 +296,14 @@ impl Dataset {
             }
         }
         if ids.is_empty() {
-            return Err(Error::Usage("--objects: no object given".into()));
+            return Err(Error::Usage(format!("{what}: no object given")));
         }
         Ok(ids)
+    }
+
+    /// [`Dataset::resolve_objects_in`] for the `--objects` list.
+    pub fn resolve_objects(&self, spec: &str) -> Result<Vec<u32>> {
+        self.resolve_objects_in(spec, "--objects")
     }
 
     /// The split folders: subfolders holding at least one numeric scene folder.

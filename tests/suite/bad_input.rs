@@ -308,3 +308,101 @@ fn inspect_as_mask_refuses_an_rgb_image() {
     ra6d::io::png::write_gray(&m, &g).unwrap();
     ra6d(&["inspect", "--as", "mask", s(&m)]).expect_code(0);
 }
+
+#[test]
+fn negative_and_out_of_range_values_get_one_kind_of_message() {
+    let cases: [(&[&str], &str, &str); 10] = [
+        (
+            &["synth", "--out", "x", "--frames", "-1"],
+            "--frames",
+            "≥ 1",
+        ),
+        (
+            &["sheet", "--frames", "-1", "--out", "x.png"],
+            "--frames",
+            "≥ 1",
+        ),
+        (&["eval", "--threshold", "-0.1"], "--threshold", "> 0"),
+        (&["eval", "--min-visib", "1.5"], "--min-visib", "[0, 1]"),
+        (&["agp", "--points", "0"], "--points", "≥ 1"),
+        (&["correlate", "--bins", "1"], "--bins", "≥ 2"),
+        (&["correlate", "--bootstrap", "-5"], "--bootstrap", "≥ 0"),
+        (
+            &["train", "--role", "teacher", "--out", "x", "--epochs", "0"],
+            "--epochs",
+            "≥ 1",
+        ),
+        (
+            &["train", "--role", "teacher", "--out", "x", "--lr", "-1"],
+            "--lr",
+            "> 0",
+        ),
+        (
+            &["render", "--predictions", "p.csv", "--im-ids", "-3"],
+            "--im-ids",
+            "≥ 0",
+        ),
+    ];
+    let t = tempfile::tempdir().unwrap();
+    for (args, flag, range) in cases {
+        let out = ra6d_in(Some(t.path()), args);
+        out.expect_code(2);
+        let first = out.stderr.lines().next().unwrap_or("");
+        assert!(
+            first.contains("invalid value")
+                && first.contains(flag)
+                && first.contains("expected")
+                && first.contains(range),
+            "{args:?}: {}",
+            out.stderr
+        );
+    }
+    assert!(
+        std::fs::read_dir(t.path()).unwrap().next().is_none(),
+        "nothing written"
+    );
+}
+
+#[test]
+fn the_same_format_names_and_dataset_flag_everywhere() {
+    let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("sample_data");
+    // the human-readable format is `table` everywhere (`text` still accepted)
+    for f in ["table", "text"] {
+        ra6d(&["validate", "--dataset", s(&sample), "--format", f]).expect_code(0);
+        let mask = sample.join("test/000006/mask_visib/000000_000000.png");
+        ra6d(&["inspect", "--format", f, s(&mask)]).expect_code(0);
+    }
+    // `validate DIR` stays a shorthand of `validate --dataset DIR`
+    ra6d(&["validate", s(&sample)]).expect_code(0);
+    // every command that reads a dataset takes --dataset (default: the working directory)
+    for cmd in [
+        "validate",
+        "eval",
+        "render",
+        "sheet",
+        "dehaze",
+        "agp",
+        "correlate",
+        "quality",
+        "train",
+        "train-dehaze",
+        "infer",
+        "refine",
+        "fog",
+        "composite",
+    ] {
+        let help = ra6d(&[cmd, "--help"]);
+        help.expect_code(0);
+        assert!(help.stdout.contains("--dataset"), "{cmd} has no --dataset");
+    }
+}
+
+#[test]
+fn an_unknown_symmetric_object_blames_symmetric() {
+    let t = eval_fixture();
+    expect_eval_error(
+        t.path(),
+        &["--symmetric", "duck"],
+        &["--symmetric", "unknown object \"duck\""],
+    );
+}

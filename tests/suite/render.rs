@@ -212,7 +212,7 @@ fn attention_panel_and_frames_without_estimates() {
         s(t.path()),
         "--predictions",
         s(&t.path().join("predictions/gt-noise-large.csv")),
-        "--frames",
+        "--im-ids",
         "0",
         "--out",
         s(&out),
@@ -245,7 +245,7 @@ fn attention_panel_and_frames_without_estimates() {
         s(t.path()),
         "--predictions",
         s(&t.path().join("predictions/gt-noise-small.csv")),
-        "--frames",
+        "--im-ids",
         "all",
         "--scale",
         "2",
@@ -287,8 +287,8 @@ fn bad_input_exits_2_naming_the_file() {
     );
     expect_render_error(
         &ds,
-        &["--predictions", s(&pred), "--frames", "999"],
-        &["--frames", "image id 999", "test"],
+        &["--predictions", s(&pred), "--im-ids", "999"],
+        &["--im-ids", "image id 999", "test"],
     );
     // a malformed --frames is a usage error (clap's message)
     let r = ra6d(&[
@@ -297,11 +297,11 @@ fn bad_input_exits_2_naming_the_file() {
         s(&ds),
         "--predictions",
         s(&pred),
-        "--frames",
+        "--im-ids",
         "a-b",
     ]);
     r.expect_code(2);
-    assert!(r.stderr.contains("--frames") && r.stderr.contains("expected an image id"));
+    assert!(r.stderr.contains("--im-ids") && r.stderr.contains("expected an image id"));
     let t = tempfile::tempdir().unwrap();
     let bad = t.path().join("bad.csv");
     std::fs::write(
