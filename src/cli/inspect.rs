@@ -139,7 +139,22 @@ fn describe(path: &Path, kind: Kind, depth_scale: f64) -> anyhow::Result<Value> 
     })
 }
 
+/// `v` with every non-integer number rounded to 4 decimals (for people; JSON keeps the
+/// full values).
+fn rounded(v: &Value) -> Value {
+    match v {
+        Value::Number(n) if n.is_f64() => {
+            let x = n.as_f64().unwrap_or(0.0);
+            json!((x * 1e4).round() / 1e4)
+        }
+        Value::Array(a) => Value::Array(a.iter().map(rounded).collect()),
+        Value::Object(m) => Value::Object(m.iter().map(|(k, x)| (k.clone(), rounded(x))).collect()),
+        other => other.clone(),
+    }
+}
+
 fn line(v: &Value) -> String {
+    let v = &rounded(v);
     let mut parts = Vec::new();
     if let Value::Object(m) = v {
         for (k, val) in m {

@@ -49,7 +49,14 @@ struct Report {
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let bar = ui.progress();
     let dir = args.dataset.clone().unwrap_or_else(|| args.dir.clone());
-    let problems = ra6d::dataset::validate::validate(&dir, &bar)?;
+    let (problems, checked) = ra6d::dataset::validate::validate_counted(&dir, &bar)?;
+    ui.detail(format!(
+        "{}: checked {} scenes, {} frames and {} files",
+        dir.display(),
+        checked.scenes,
+        checked.frames,
+        checked.files
+    ));
     match args.format {
         Format::Table => {
             let text: String = problems.iter().map(|p| format!("{p}\n")).collect();

@@ -87,7 +87,22 @@ pub fn read_estimates(path: &Path, rotations: RotationCheck) -> Result<EstimateS
     let mut rdr = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .from_reader(bytes.as_slice());
-    let csv_err = |e: csv::Error| Error::invalid(path, "CSV", e.to_string());
+    let csv_err = |e: csv::Error| {
+        match e.kind() {
+        csv::ErrorKind::UnequalLengths {
+            pos,
+            expected_len,
+            len,
+        } => Error::invalid(
+            path,
+            format!("line {}", pos.as_ref().map_or(0, |p| p.line())),
+            format!(
+                "{len} columns, expected {expected_len} like the header (BOP's results layout: scene_id,im_id,obj_id,score,R,t,time; R and t space-separated)"
+            ),
+        ),
+        _ => Error::invalid(path, "CSV", e.to_string()),
+    }
+    };
     let headers = rdr.headers().map_err(csv_err)?.clone();
     let find = |name: &str| headers.iter().position(|h| h == name);
     let mut cols = [0usize; 6];

@@ -56,6 +56,22 @@ fn from_error(fallback: &Path, e: Error) -> Problem {
 /// Checks the dataset at `root`; returns the problems found, sorted by file. An error
 /// means the check could not run at all (the folder does not exist).
 pub fn validate(root: &Path, progress: &dyn Progress) -> Result<Vec<Problem>> {
+    validate_counted(root, progress).map(|(p, _)| p)
+}
+
+/// What [`validate_counted`] looked at.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Checked {
+    /// Scene folders.
+    pub scenes: usize,
+    /// Frames (images of `scene_camera.json`).
+    pub frames: usize,
+    /// Files read: JSON files, meshes, and every frame's images and masks.
+    pub files: usize,
+}
+
+/// [`validate`], also counting the scenes, frames and files it checked.
+pub fn validate_counted(root: &Path, progress: &dyn Progress) -> Result<(Vec<Problem>, Checked)> {
     if !root.is_dir() {
         return Err(Error::io(
             root,
@@ -85,11 +101,32 @@ pub fn validate(root: &Path, progress: &dyn Progress) -> Result<Vec<Problem>> {
         ));
     }
     let mut frames = Vec::new();
+    let mut checked = Checked {
+        files: 1 + models.as_ref().map_or(0, BTreeMap::len),
+        ..Checked::default()
+    };
     for split in &splits {
         for scene in ds.scenes(split)? {
+            checked.scenes += 1;
+            checked.files += [scene.camera_path(), scene.gt_path(), scene.gt_info_path()]
+                .iter()
+                .filter(|p| p.exists())
+                .count();
             problems.extend(check_scene(&scene, models.as_ref(), &mut frames));
         }
     }
+    checked.frames = frames.len();
+    checked.files += frames
+        .iter()
+        .map(|f| {
+            2 * f.scene.conditions().len()
+                + if f.scene.mask_visib_dir().is_dir() {
+                    f.n_gt
+                } else {
+                    0
+                }
+        })
+        .sum::<usize>();
     progress.start(frames.len() as u64, "frames");
     let frame_problems: Vec<Problem> = frames
         .par_iter()
@@ -103,7 +140,7 @@ pub fn validate(root: &Path, progress: &dyn Progress) -> Result<Vec<Problem>> {
     problems.extend(frame_problems);
     problems.sort();
     problems.dedup();
-    Ok(problems)
+    Ok((problems, checked))
 }
 
 fn check_models(ds: &Dataset, progress: &dyn Progress) -> Vec<Problem> {

@@ -406,3 +406,53 @@ fn an_unknown_symmetric_object_blames_symmetric() {
         &["--symmetric", "unknown object \"duck\""],
     );
 }
+
+#[test]
+fn predictions_row_with_a_missing_column_names_the_layout() {
+    let t = eval_fixture();
+    write_predictions(
+        t.path(),
+        &format!("{HEADER}1,0,1,1,1 0 0 0 1 0 0 0 1,0 0 500\n"),
+    );
+    expect_eval_error(
+        t.path(),
+        &[],
+        &[
+            "predictions/p.csv",
+            "line 2",
+            "6 columns, expected 7",
+            "scene_id,im_id,obj_id,score,R,t,time",
+        ],
+    );
+}
+
+#[test]
+fn validate_verbose_says_what_it_checked_and_inspect_rounds_for_people() {
+    let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("sample_data");
+    let v = ra6d(&["-v", "validate", s(&sample)]);
+    v.expect_code(0);
+    assert!(
+        v.stderr.contains("checked 8 scenes, 8 frames and 77 files"),
+        "{}",
+        v.stderr
+    );
+    let depth = sample.join("test/000006/clean/depth/000000.png");
+    let text = ra6d(&["inspect", s(&depth)]);
+    text.expect_code(0);
+    // 4 decimals at most in the text; the JSON keeps every digit
+    for tok in text
+        .stdout
+        .split(|c: char| !(c.is_ascii_digit() || c == '.'))
+    {
+        if let Some((_, frac)) = tok.split_once('.') {
+            assert!(frac.len() <= 4, "{tok} in {}", text.stdout);
+        }
+    }
+    let json = ra6d(&["inspect", "--format", "json", s(&depth)]);
+    let v: serde_json::Value = serde_json::from_str(json.stdout.trim()).unwrap();
+    let mean = v["depth_mm"]["mean"].as_f64().unwrap();
+    assert!(
+        (mean * 1e4).fract().abs() > 0.0,
+        "full precision in JSON: {mean}"
+    );
+}
