@@ -184,6 +184,9 @@ struct FrameCheck {
     scene: Scene,
     im_id: u32,
     camera: Option<CameraEntry>,
+    /// Whether `scene_camera.json` could be read at all (if not, its error is the one
+    /// problem reported for it, not one "no entry" per frame).
+    camera_read: bool,
     n_gt: usize,
 }
 
@@ -288,6 +291,7 @@ fn check_scene(
             scene: scene.clone(),
             im_id: id,
             camera: cameras.as_ref().and_then(|c| c.get(&id).cloned()),
+            camera_read: cameras.is_some(),
             n_gt: gts.as_ref().and_then(|g| g.get(&id)).map_or(0, Vec::len),
         });
     }
@@ -375,6 +379,7 @@ fn check_frame(f: &FrameCheck) -> Vec<Problem> {
     }
     let cam_path = f.scene.camera_path();
     match &f.camera {
+        None if !f.camera_read => {}
         None => out.push(problem(
             &cam_path,
             format!("no entry for image {}", f.im_id),

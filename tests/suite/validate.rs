@@ -205,3 +205,24 @@ fn missing_dataset_exits_2() {
         out.stderr
     );
 }
+
+#[test]
+fn a_zero_depth_scale_is_reported_once() {
+    let t = sample_copy();
+    let p = t.path().join("test/000001/scene_camera.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    for (_, cam) in v.as_object_mut().unwrap() {
+        cam["depth_scale"] = serde_json::json!(0);
+    }
+    std::fs::write(&p, v.to_string()).unwrap();
+    let out = ra6d(&["validate", s(t.path())]);
+    out.expect_code(1);
+    let lines: Vec<&str> = out.stdout.lines().collect();
+    assert_eq!(lines.len(), 1, "one problem: {}", out.stdout);
+    assert!(
+        lines[0].contains("depth_scale") && lines[0].contains("positive"),
+        "{}",
+        out.stdout
+    );
+}
