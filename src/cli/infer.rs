@@ -79,6 +79,10 @@ pub struct Args {
     /// for real aerosol captures (default then clean). The sidecar records the condition.
     #[arg(long, value_enum)]
     condition: Option<Cond>,
+    /// The method's label in the sidecar (`table` rows); default the model's method
+    /// name (e.g. `RA6D`, `FFB6D (aerosol)`).
+    #[arg(long)]
+    label: Option<String>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -288,10 +292,10 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     }
     ra6d::dataset::results::write_estimates(&out, &rep.estimates)?;
     let v = &pred.info.train.variant;
-    let method = if args.oracle_centres {
-        format!("{} (GT centres, diagnostic)", pred.info.method_name())
-    } else {
-        pred.info.method_name()
+    let method = match (&args.label, args.oracle_centres) {
+        (Some(l), _) => l.clone(),
+        (None, true) => format!("{} (GT centres, diagnostic)", pred.info.method_name()),
+        (None, false) => pred.info.method_name(),
     };
     let mut sidecar = ra6d::dataset::results::Sidecar::new(&method, condition, &ds, &split)?;
     let extra = serde_json::json!({

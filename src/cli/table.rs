@@ -68,7 +68,7 @@ fn parse_summaries(text: &str, source: &str) -> anyhow::Result<Vec<EvalSummary>>
     Ok(out)
 }
 
-pub fn run(args: Args, _ui: Ui) -> anyhow::Result<Status> {
+pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let mut summaries = Vec::new();
     let stdin_only = args.files.is_empty();
     let mut sources: Vec<PathBuf> = args.files.clone();
@@ -102,6 +102,13 @@ pub fn run(args: Args, _ui: Ui) -> anyhow::Result<Status> {
         Format::Csv => TableFormat::Csv,
         Format::Table => TableFormat::Text,
     };
+    if kind == TableKind::Timing {
+        for p in report::without_timing(&summaries) {
+            ui.warn(format!(
+                "{p}: its predictions carry no per-stage timing (no `timing_ms` in the sidecar): shown as –"
+            ));
+        }
+    }
     super::print_stdout(&report::build(kind, &summaries).render(format))?;
     Ok(Status::Ok)
 }

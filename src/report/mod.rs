@@ -104,6 +104,39 @@ pub fn method_label(s: &EvalSummary) -> String {
     })
 }
 
+/// The method labels of summaries, made distinct: a label shared by several gets its
+/// predictions file stem (then, if still shared, its position) so that rows of a table
+/// can be told apart.
+pub fn method_labels(summaries: &[EvalSummary]) -> Vec<String> {
+    let base: Vec<String> = summaries.iter().map(method_label).collect();
+    let stem = |s: &EvalSummary| {
+        std::path::Path::new(&s.predictions)
+            .file_stem()
+            .and_then(|n| n.to_str())
+            .unwrap_or(&s.predictions)
+            .to_string()
+    };
+    let mut out: Vec<String> = base
+        .iter()
+        .zip(summaries)
+        .map(|(b, s)| {
+            if base.iter().filter(|x| *x == b).count() > 1 && *b != stem(s) {
+                format!("{b} ({})", stem(s))
+            } else {
+                b.clone()
+            }
+        })
+        .collect();
+    let snapshot = out.clone();
+    for (i, l) in out.iter_mut().enumerate() {
+        if snapshot.iter().filter(|x| *x == l).count() > 1 {
+            let k = snapshot[..=i].iter().filter(|x| *x == l).count();
+            *l = format!("{l} #{k}");
+        }
+    }
+    out
+}
+
 /// The condition of a summary: sidecar `condition`, else –.
 pub fn condition_label(s: &EvalSummary) -> String {
     meta_str(s, "condition").unwrap_or_else(|| MISSING.to_string())
@@ -136,10 +169,12 @@ fn comparison(summaries: &[EvalSummary]) -> Table {
     header.push("mean".into());
     let mut align = vec![Align::Left, Align::Left];
     align.extend(std::iter::repeat_n(Align::Right, objects.len() + 1));
+    let labels = method_labels(summaries);
     let rows = summaries
         .iter()
-        .map(|s| {
-            let mut row: Vec<Cell> = vec![condition_label(s).into(), method_label(s).into()];
+        .zip(labels)
+        .map(|(s, label)| {
+            let mut row: Vec<Cell> = vec![condition_label(s).into(), label.into()];
             for name in &objects {
                 row.push(
                     s.objects
@@ -197,10 +232,12 @@ fn ablation(summaries: &[EvalSummary]) -> Table {
     let mut align = vec![Align::Left];
     align.extend(std::iter::repeat_n(Align::Center, flags.len()));
     align.push(Align::Right);
+    let labels = method_labels(summaries);
     let rows = summaries
         .iter()
-        .map(|s| {
-            let mut row: Vec<Cell> = vec![method_label(s).into()];
+        .zip(labels)
+        .map(|(s, label)| {
+            let mut row: Vec<Cell> = vec![label.into()];
             for f in &flags {
                 let on = meta_obj(s, "variant")
                     .and_then(|m| m.get(f))
@@ -222,20 +259,37 @@ fn ablation(summaries: &[EvalSummary]) -> Table {
 }
 
 fn timing(summaries: &[EvalSummary]) -> Table {
-    let stages = object_keys(summaries, "timing_ms", &TIMING_STAGES);
+    // pipeline order, then any other stage, `total` last; no column that is 0 everywhere
+    let mut stages = object_keys(summaries, "timing_ms", &TIMING_STAGES);
+    if let Some(i) = stages.iter().position(|s| s == "total") {
+        let t = stages.remove(i);
+        stages.push(t);
+    }
+    let value = |s: &EvalSummary, st: &str| {
+        meta_obj(s, "timing_ms")
+            .and_then(|m| m.get(st))
+            .and_then(Value::as_f64)
+    };
+    stages.retain(|st| {
+        summaries
+            .iter()
+            .any(|s| value(s, st).is_some_and(|v| v != 0.0))
+    });
     let mut header = vec!["method".to_string()];
     header.extend(stages.iter().map(|s| format!("{s}_ms")));
     let mut align = vec![Align::Left];
     align.extend(std::iter::repeat_n(Align::Right, stages.len()));
+    let labels = method_labels(summaries);
     let rows = summaries
         .iter()
-        .map(|s| {
-            let mut row: Vec<Cell> = vec![method_label(s).into()];
+        .zip(labels)
+        .map(|(s, label)| {
+            let mut row: Vec<Cell> = vec![label.into()];
             for st in &stages {
-                let v = meta_obj(s, "timing_ms")
-                    .and_then(|m| m.get(st))
-                    .and_then(Value::as_f64);
-                row.push(v.map_or_else(|| Cell::from(MISSING), |v| Cell::from(format!("{v:.1}"))));
+                row.push(
+                    value(s, st)
+                        .map_or_else(|| Cell::from(MISSING), |v| Cell::from(format!("{v:.1}"))),
+                );
             }
             row
         })
@@ -245,6 +299,16 @@ fn timing(summaries: &[EvalSummary]) -> Table {
         align,
         rows,
     }
+}
+
+/// Summaries whose predictions carry no per-stage timing (`timing_ms` in the sidecar):
+/// their predictions files, for a note beside the timing table.
+pub fn without_timing(summaries: &[EvalSummary]) -> Vec<String> {
+    summaries
+        .iter()
+        .filter(|s| meta_obj(s, "timing_ms").is_none_or(|m| m.is_empty()))
+        .map(|s| s.predictions.clone())
+        .collect()
 }
 
 fn latex_escape(s: &str) -> String {
@@ -358,7 +422,12 @@ impl Table {
                 Align::Center => 'c',
             })
             .collect();
-        let mut out = format!("\\begin{{tabular}}{{{spec}}}\n\\toprule\n");
+        let mut out = String::from("% needs \\usepackage{booktabs}");
+        if self.rows.iter().flatten().any(|c| c.text.contains('✓')) {
+            out.push_str(" and \\usepackage{amssymb} (\\checkmark)");
+        }
+        out.push('\n');
+        out.push_str(&format!("\\begin{{tabular}}{{{spec}}}\n\\toprule\n"));
         let head: Vec<String> = self.header.iter().map(|h| latex_escape(h)).collect();
         out.push_str(&format!("{} \\\\\n\\midrule\n", head.join(" & ")));
         for r in &self.rows {

@@ -407,4 +407,10 @@ fn sensor_frame_commands_run_on_a_plain_dataset_and_record_the_condition() {
     let (err, cond) = run(&["--condition", "aerosol"]);
     assert_eq!(cond, "aerosol");
     assert!(!err.contains("warning"), "{err}");
+    // --label names the method in the sidecar
+    run(&["--condition", "aerosol", "--label", "RA6D on real steam"]);
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(t.path().join("p.csv.json")).unwrap())
+            .unwrap();
+    assert_eq!(side["method"], "RA6D on real steam");
 }

@@ -65,7 +65,7 @@ fn table_from_files_latex_and_bad_json() {
     out.expect_code(0);
     assert!(
         out.stdout
-            .starts_with("\\begin{tabular}{llrrr}\n\\toprule\n"),
+            .starts_with("% needs \\usepackage{booktabs}\n\\begin{tabular}{llrrr}\n\\toprule\n"),
         "{}",
         out.stdout
     );
@@ -77,5 +77,63 @@ fn table_from_files_latex_and_bad_json() {
         out.stderr.contains("bad.json") && out.stderr.contains("not an eval summary"),
         "{}",
         out.stderr
+    );
+}
+
+fn summary(
+    predictions: &str,
+    method: &str,
+    timing: Option<serde_json::Value>,
+) -> serde_json::Value {
+    let mut meta = serde_json::json!({"method": method, "condition": "aerosol"});
+    if let Some(t) = timing {
+        meta["timing_ms"] = t;
+    }
+    serde_json::json!({
+        "schema_version": 1, "predictions": predictions, "split": "test", "threshold": 0.1,
+        "objects": [{"name": "cat", "obj_id": 6, "metric": "add", "n": 2, "correct": 1,
+                     "accuracy": 0.5, "auc": 0.5, "missing": 0, "diameter_mm": 155.0}],
+        "mean_accuracy": 0.5, "metadata": meta,
+    })
+}
+
+#[test]
+fn labels_stay_distinct_and_the_timing_table_reads_in_pipeline_order() {
+    let t = tempfile::tempdir().unwrap();
+    let timing = serde_json::json!({"total": 30.0, "fit": 1.0, "network": 20.0, "dehaze": 9.0, "voting": 0.0});
+    let docs = serde_json::json!([
+        summary("runs/a.csv", "ra6d", Some(timing.clone())),
+        summary("runs/b.csv", "ra6d", Some(timing)),
+        summary("runs/c.csv", "other", None),
+    ]);
+    let f = t.path().join("s.json");
+    std::fs::write(&f, docs.to_string()).unwrap();
+    let c = ra6d(&["table", "--kind", "comparison", "--format", "csv", s(&f)]);
+    c.expect_code(0);
+    let rows: Vec<&str> = c.stdout.lines().skip(1).collect();
+    assert!(
+        rows[0].contains("ra6d (a)") && rows[1].contains("ra6d (b)"),
+        "{}",
+        c.stdout
+    );
+    assert!(rows[2].contains(",other,"), "{}", c.stdout);
+    let tm = ra6d(&["table", "--kind", "timing", "--format", "csv", s(&f)]);
+    tm.expect_code(0);
+    // pipeline order, `total` last, the always-zero voting column left out
+    assert_eq!(
+        tm.stdout.lines().next().unwrap(),
+        "method,dehaze_ms,network_ms,fit_ms,total_ms"
+    );
+    assert!(
+        tm.stderr.contains("runs/c.csv") && tm.stderr.contains("no per-stage timing"),
+        "{}",
+        tm.stderr
+    );
+    let tex = ra6d(&["table", "--kind", "ablation", "--format", "latex", s(&f)]);
+    tex.expect_code(0);
+    assert!(
+        tex.stdout.starts_with("% needs \\usepackage{booktabs}"),
+        "{}",
+        tex.stdout
     );
 }
