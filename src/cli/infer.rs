@@ -69,9 +69,9 @@ pub struct Args {
     #[arg(long)]
     oracle_centres: bool,
     /// How the second stage turns its outputs into a pose: `keypoints` (FFB6D's voted
-    /// keypoints and Kabsch) or `coords` (a robust Kabsch of the coordinate head's dense
-    /// model-frame correspondences; models with a coordinate head) or `rotation` (the
-    /// rotation head's anchor and correction, the voted centre; models with one).
+    /// keypoints and Kabsch) or `coords` (the rotation from a robust Kabsch of the
+    /// coordinate head's dense model-frame correspondences, the translation that then fits
+    /// the voted centre and keypoints; models with a coordinate head).
     #[arg(long, value_enum, default_value = "keypoints")]
     fit: Fit,
     /// Whose frames to run on: default the model's (students aerosol, teachers clean).
@@ -95,7 +95,6 @@ enum Cond {
 enum Fit {
     Keypoints,
     Coords,
-    Rotation,
 }
 
 fn model_name(dir: &Path) -> String {
@@ -137,15 +136,6 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             );
         }
         pred.fit_coords = true;
-    }
-    if args.fit == Fit::Rotation {
-        if pred.info.net.rot_bins == 0 {
-            anyhow::bail!(
-                "--fit rotation: {} has no rotation head (net.rot_bins)",
-                args.model.join("config.json").display()
-            );
-        }
-        pred.fit_rotation = true;
     }
     let objects = match &args.objects {
         Some(s) => {
@@ -301,7 +291,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let extra = serde_json::json!({
         "model": args.model.display().to_string(),
         "model_config": pred.info.net,
-        "fit": if pred.fit_coords { "coords" } else if pred.fit_rotation { "rotation" } else { "keypoints" },
+        "fit": if pred.fit_coords { "coords" } else { "keypoints" },
         "objects": pred.info.objects,
         "dehaze": pred.info.dehaze,
         "variant": {

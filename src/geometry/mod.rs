@@ -7,7 +7,6 @@ pub mod kabsch;
 pub mod mesh;
 pub mod nearest;
 pub mod pose;
-pub mod so3;
 
 pub use kabsch::{kabsch, robust_kabsch};
 pub use mesh::Mesh;

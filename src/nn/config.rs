@@ -64,13 +64,6 @@ pub struct PoseNetConfig {
     /// index pyramids: a step costs a fraction of the fused network's.
     #[serde(default)]
     pub dense: bool,
-    /// A rotation head with this many anchors (0: none): a feature pooled over the crop
-    /// classifies the object's rotation among a super-Fibonacci grid of anchors on SO(3)
-    /// and regresses a 6-D correction from the chosen one. Keypoint offsets regressed with
-    /// L1 settle on the mean rotation of the training views (the loss of a multi-modal
-    /// target); a classification does not.
-    #[serde(default)]
-    pub rot_bins: usize,
 }
 
 /// The second stage's crop: side = `scale` × the object's projected diameter around its
@@ -134,7 +127,6 @@ impl PoseNetConfig {
             pixel_heads: false,
             coord_head: false,
             dense: false,
-            rot_bins: 0,
         }
     }
 
@@ -150,7 +142,6 @@ impl PoseNetConfig {
             pixel_heads: false,
             coord_head: true,
             dense: false,
-            rot_bins: 512,
             ..Self::localiser()
         }
     }
@@ -196,7 +187,6 @@ impl PoseNetConfig {
             pixel_heads: true,
             coord_head: false,
             dense: false,
-            rot_bins: 0,
         }
     }
 
@@ -221,7 +211,6 @@ impl PoseNetConfig {
             pixel_heads: false,
             coord_head: false,
             dense: false,
-            rot_bins: 0,
         }
     }
 

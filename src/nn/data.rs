@@ -217,8 +217,6 @@ pub struct Targets {
     pub pix_ctr: Vec<f32>,
     /// Model-frame position of every point `[N, 3]` (m; 0 on background).
     pub coord: Vec<f32>,
-    /// A crop's object: its class and GT rotation (the rotation head's target).
-    pub rot: Option<(usize, nalgebra::Matrix3<f64>)>,
 }
 
 /// Box-downscales by `1 / scale` (an integer factor).
@@ -565,7 +563,6 @@ pub fn targets(sample: &Sample, frame: &Frame, objects: &ObjectSet) -> Targets {
         ctr,
         pix_ctr,
         coord,
-        rot: None,
     }
 }
 

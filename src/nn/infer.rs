@@ -100,9 +100,6 @@ pub struct Predictor {
     /// Fit the second stage's poses to the coordinate head's dense model-frame
     /// correspondences instead of the voted keypoints (models with `coord_head`).
     pub fit_coords: bool,
-    /// Take the second stage's rotations from the rotation head (models with
-    /// `rot_bins` > 0) and the translation from the voted centre.
-    pub fit_rotation: bool,
     /// Whose frames to read: `None`, the model's own (students aerosol, teachers clean).
     /// A plain BOP dataset has one set of frames, read whatever this says.
     pub condition: Option<crate::dataset::Condition>,
@@ -169,7 +166,6 @@ impl Predictor {
             localiser,
             oracle_centres: false,
             fit_coords: false,
-            fit_rotation: false,
             condition: None,
         })
         .map(|mut p| {
@@ -458,8 +454,6 @@ impl Predictor {
         let kp = to_vec(out.kp);
         let ctr = to_vec(out.ctr);
         let coord = out.coord.filter(|_| self.fit_coords).map(to_vec);
-        let rot = out.rot.filter(|_| self.fit_rotation).map(to_vec);
-        let anchors = crate::geometry::so3::super_fibonacci(self.info.net.rot_bins);
         t.network += tn.elapsed().as_secs_f64() * 1e3;
         let classes = self.objects.ids.len() + 1;
         let n = cfg.points;
@@ -481,18 +475,7 @@ impl Predictor {
             );
             t.voting += voting;
             t.fit += fit;
-            let r = rot.as_ref().and_then(|r| {
-                let k = anchors.len();
-                let row = &r[b * (k + 6)..(b + 1) * (k + 6)];
-                rotation_from_head(row, &anchors)
-            });
             dets.extend(found.into_iter().map(|mut d| {
-                if let Some(r) = r {
-                    let c = self.objects.centres[cls - 1];
-                    let c = Vector3::new(c[0], c[1], c[2]);
-                    let t = Vector3::from(d.centre) - r * c;
-                    d.pose = Pose::new(r, t * 1000.0);
-                }
                 // the crop's inlier share, times the localiser's
                 d.score *= loc_score.max(1e-6).sqrt();
                 d
@@ -500,20 +483,6 @@ impl Predictor {
         }
         dets
     }
-}
-
-/// The rotation of one sample's rotation-head row (`bins` logits, then the 6-D
-/// correction, identity at 0): the top anchor times the correction.
-pub fn rotation_from_head(
-    row: &[f32],
-    anchors: &[nalgebra::Matrix3<f64>],
-) -> Option<nalgebra::Matrix3<f64>> {
-    let k = anchors.len();
-    let top = (0..k).max_by(|&i, &j| row[i].total_cmp(&row[j]))?;
-    let mut x: Vec<f64> = row[k..k + 6].iter().map(|&v| f64::from(v)).collect();
-    x[0] += 1.0;
-    x[4] += 1.0;
-    Some(anchors[top] * crate::geometry::so3::from_6d(&x)?)
 }
 
 /// What the two stages did on the instances of some frames, against the ground truth
@@ -737,22 +706,6 @@ pub fn vote(
         } else {
             pts.clone()
         };
-        if let Some(co) = coord {
-            let tf = Instant::now();
-            let (m, c): (Vec<_>, Vec<_>) = voters.iter().map(|&i| (off(co, i * 3), p(i))).unzip();
-            let floor = 0.02 * objects.diameters[ci];
-            if let Some((r, tr, _)) = robust_kabsch(&m, &c, floor) {
-                dets.push(Detection {
-                    obj_id,
-                    pose: Pose::new(r, tr * 1000.0),
-                    score: cm.inliers.len() as f64 / n as f64,
-                    centre: [cm.centre.x, cm.centre.y, cm.centre.z],
-                });
-            }
-            t_vote += (tv.elapsed() - tf.elapsed()).as_secs_f64() * 1e3;
-            t_fit += tf.elapsed().as_secs_f64() * 1e3;
-            continue;
-        }
         let mut found = vec![cm.centre];
         let mut model_pts = vec![Vector3::from(objects.centres[ci])];
         for j in 0..n_kp {
@@ -767,7 +720,25 @@ pub fn vote(
         }
         t_vote += tv.elapsed().as_secs_f64() * 1e3;
         let tf = Instant::now();
-        if let Some((r, tr)) = kabsch(&model_pts, &found) {
+        // with the coordinate head: the rotation from its dense correspondences (a robust
+        // Kabsch), the translation that then fits the voted centre and keypoints best
+        // (the correspondences' own translation is further off); else Kabsch of the voted
+        // keypoints
+        let fitted = match coord {
+            Some(co) => {
+                let (m, c): (Vec<_>, Vec<_>) =
+                    voters.iter().map(|&i| (off(co, i * 3), p(i))).unzip();
+                let floor = 0.02 * objects.diameters[ci];
+                robust_kabsch(&m, &c, floor).map(|(r, _, _)| {
+                    let k = found.len() as f64;
+                    let mean = |v: &[Vector3<f64>]| v.iter().sum::<Vector3<f64>>() / k;
+                    let tr = mean(&found) - r * mean(&model_pts);
+                    (r, tr)
+                })
+            }
+            None => kabsch(&model_pts, &found),
+        };
+        if let Some((r, tr)) = fitted {
             dets.push(Detection {
                 obj_id,
                 pose: Pose::new(r, tr * 1000.0),

@@ -349,43 +349,6 @@ impl PixHead {
     }
 }
 
-/// The rotation head: mean- and max-pooled per-point embedding and deepest point
-/// features of each sample, two hidden layers (no normalisation: a batch is a few
-/// crops), anchor logits and a 6-D correction.
-#[derive(Module, Debug)]
-struct RotHead {
-    fc1: Linear,
-    fc2: Linear,
-    out: Linear,
-}
-
-impl RotHead {
-    fn new(cin: usize, bins: usize, dev: &Device) -> Self {
-        RotHead {
-            fc1: LinearConfig::new(cin, 256).init(dev),
-            fc2: LinearConfig::new(256, 256).init(dev),
-            out: LinearConfig::new(256, bins + 6).init(dev),
-        }
-    }
-
-    fn forward(&self, emb: Tensor<2>, deep: Tensor<2>, b: usize) -> Tensor<2> {
-        let pool = |x: Tensor<2>| {
-            let [r, c] = x.dims();
-            let x = x.reshape([b, r / b, c]);
-            Tensor::cat(
-                vec![
-                    x.clone().mean_dim(1).reshape([b, c]),
-                    x.max_dim(1).reshape([b, c]),
-                ],
-                1,
-            )
-        };
-        let g = Tensor::cat(vec![pool(emb), pool(deep)], 1);
-        let h = relu(self.fc2.forward(relu(self.fc1.forward(g))));
-        self.out.forward(h)
-    }
-}
-
 /// Inputs of one batch, with every index offset by sample (see [`super::data`]).
 #[derive(Debug, Clone)]
 pub struct NetInput {
@@ -431,9 +394,6 @@ pub struct NetOutput {
     pub pixels: Option<(Tensor<2>, Tensor<2>)>,
     /// Model-frame position of every point (`coord_head`): `[B·N, 3]` (metres).
     pub coord: Option<Tensor<2>>,
-    /// Rotation head (`rot_bins` > 0): `[B, bins + 6]`, the anchors' logits, then the
-    /// 6-D correction (identity at 0) from the chosen anchor.
-    pub rot: Option<Tensor<2>>,
 }
 
 /// The pose network.
@@ -454,7 +414,6 @@ pub struct PoseNet {
     pix_seg: Option<PixHead>,
     pix_ctr: Option<PixHead>,
     coord: Option<Head>,
-    rot: Option<RotHead>,
     knn: usize,
     offset_skip: bool,
     dense: bool,
@@ -545,10 +504,6 @@ impl PoseNet {
             coord: cfg
                 .coord_head
                 .then(|| Head::new(head_in, cfg.head_width, 3, dev)),
-            rot: (cfg.rot_bins > 0).then(|| {
-                let deep = if cfg.dense { rw[3] } else { 2 * d[3] };
-                RotHead::new(2 * (head_in + deep), cfg.rot_bins, dev)
-            }),
             knn: cfg.knn,
             offset_skip: cfg.offset_skip,
             dense: cfg.dense,
@@ -674,13 +629,8 @@ impl PoseNet {
             kp = kp - xyz.clone().repeat_dim(1, n_kp);
             ctr = ctr - xyz;
         }
-        let rot = self
-            .rot
-            .as_ref()
-            .map(|h| h.forward(emb.clone(), features[3].clone(), x.batch));
         NetOutput {
             coord: self.coord.as_ref().map(|h| h.forward(emb.clone())),
-            rot,
             seg: self.seg.forward(emb),
             kp,
             ctr,

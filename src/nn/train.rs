@@ -178,10 +178,6 @@ struct ItemRef {
 /// item (a crop of an object hidden but for a sliver teaches nothing).
 const MIN_CROP_INSTANCE_PIXELS: usize = 200;
 
-/// Weight of the rotation head's anchor cross-entropy (ln 512 ≈ 6.2 at the start, against
-/// offset losses of about 0.1 m).
-const ROT_CE_WEIGHT: f64 = 0.1;
-
 /// The items of an epoch: every frame (whole-frame models), or every target instance
 /// with at least [`MIN_CROP_INSTANCE_PIXELS`] visible pixels (crop models).
 fn item_refs(set: &[TrainFrame], crop: bool) -> Vec<ItemRef> {
@@ -287,11 +283,7 @@ fn make_item(
         v.image = data::augment(&v.image, &mut rng);
     }
     let sample = data::build_sample(cfg, &v, &k, &pixels, &labels, with_attention, origin);
-    let mut targets = data::targets(&sample, &tf.frame, objects);
-    if let Some(j) = at.instance {
-        let (cls, pose) = &tf.frame.poses[j];
-        targets.rot = Some((*cls, pose.r));
-    }
+    let targets = data::targets(&sample, &tf.frame, objects);
     let teacher = other.map(|o| data::build_sample(cfg, &o, &k, &pixels, &labels, false, origin));
     Some(Item {
         sample,
@@ -350,101 +342,6 @@ pub fn kp_losses(
         ctr: off(out.ctr.clone(), ctr_targ, 1),
         coord: out.coord.clone().zip(coord_targ).map(|(c, t)| off(c, t, 1)),
     }
-}
-
-/// The rotation head's losses on a batch: cross-entropy of the anchor nearest the GT
-/// rotation, and the L1 point-matching error (summed over xyz, averaged over the
-/// object's keypoints taken about its centre, metres) of the rotation corrected from that
-/// anchor. Returns (cross-entropy, point matching, share of samples whose top anchor is
-/// the nearest). Samples without a target (whole frames) are skipped.
-pub fn rot_losses(
-    rot: Tensor<2>,
-    targets: &[Option<(usize, nalgebra::Matrix3<f64>)>],
-    anchors: &[nalgebra::Matrix3<f64>],
-    objects: &ObjectSet,
-    dev: &Device,
-) -> Option<(Tensor<1>, Tensor<1>, f64)> {
-    let rows: Vec<(usize, usize, nalgebra::Matrix3<f64>)> = targets
-        .iter()
-        .enumerate()
-        .filter_map(|(i, t)| t.map(|(c, r)| (i, c, r)))
-        .collect();
-    if rows.is_empty() {
-        return None;
-    }
-    let m = rows.len();
-    let k = anchors.len();
-    let idx: Vec<i64> = rows.iter().map(|r| r.0 as i64).collect();
-    let out = rot.select(0, Tensor::from_data(TensorData::new(idx, [m]), dev));
-    let logits = out.clone().narrow(1, 0, k);
-    let near: Vec<usize> = rows
-        .iter()
-        .map(|(_, _, r)| crate::geometry::so3::nearest(anchors, r).0)
-        .collect();
-    let top: Vec<f32> = logits
-        .clone()
-        .argmax(1)
-        .into_data()
-        .convert::<f32>()
-        .try_to_vec::<f32>()
-        .unwrap_or_default();
-    let acc = near
-        .iter()
-        .zip(&top)
-        .filter(|(a, b)| **a as f32 == **b)
-        .count() as f64
-        / m as f64;
-    let lab: Vec<i64> = near.iter().map(|&a| a as i64).collect();
-    let lab = Tensor::<2, Int>::from_data(TensorData::new(lab, [m, 1]), dev);
-    let ce = log_softmax(logits, 1).gather(1, lab).neg().mean();
-    // the 6-D correction (identity at 0) → a rotation, applied after the anchor
-    let eye = Tensor::<2>::from_data(
-        TensorData::new([1f32, 0., 0., 0., 1., 0.].repeat(m), [m, 6]),
-        dev,
-    );
-    let x6 = out.narrow(1, k, 6) + eye;
-    let unit = |v: Tensor<2>| {
-        let n = v.clone().powi_scalar(2).sum_dim(1).sqrt() + 1e-8;
-        v / n.expand([m, 3])
-    };
-    let b1 = unit(x6.clone().narrow(1, 0, 3));
-    let a2 = x6.narrow(1, 3, 3);
-    let b2 = unit(a2.clone() - b1.clone() * (b1.clone() * a2).sum_dim(1).expand([m, 3]));
-    let c = |v: &Tensor<2>, i: usize| v.clone().narrow(1, i, 1);
-    let b3 = Tensor::cat(
-        vec![
-            c(&b1, 1) * c(&b2, 2) - c(&b1, 2) * c(&b2, 1),
-            c(&b1, 2) * c(&b2, 0) - c(&b1, 0) * c(&b2, 2),
-            c(&b1, 0) * c(&b2, 1) - c(&b1, 1) * c(&b2, 0),
-        ],
-        1,
-    );
-    let delta: Tensor<3> = Tensor::stack(vec![b1, b2, b3], 2);
-    let mat = |r: &nalgebra::Matrix3<f64>| -> Vec<f32> {
-        (0..3)
-            .flat_map(|i| (0..3).map(move |j| r[(i, j)] as f32))
-            .collect()
-    };
-    let a: Vec<f32> = near.iter().flat_map(|&i| mat(&anchors[i])).collect();
-    let a = Tensor::<3>::from_data(TensorData::new(a, [m, 3, 3]), dev);
-    let r_pred = a.matmul(delta);
-    let n_kp = objects.keypoints[0].len();
-    let mut pts = Vec::with_capacity(m * n_kp * 3);
-    let mut gt = Vec::with_capacity(m * n_kp * 3);
-    for (_, cls, r) in &rows {
-        let c0 = objects.centres[cls - 1];
-        for kp in &objects.keypoints[cls - 1] {
-            let v = nalgebra::Vector3::new(kp[0] - c0[0], kp[1] - c0[1], kp[2] - c0[2]);
-            let g = r * v;
-            pts.extend([v.x as f32, v.y as f32, v.z as f32]);
-            gt.extend([g.x as f32, g.y as f32, g.z as f32]);
-        }
-    }
-    let pts = Tensor::<3>::from_data(TensorData::new(pts, [m, n_kp, 3]), dev);
-    let gt = Tensor::<3>::from_data(TensorData::new(gt, [m, n_kp, 3]), dev);
-    let pred = pts.matmul(r_pred.swap_dims(1, 2));
-    let pm = (pred - gt).abs().sum_dim(2).mean();
-    Some((ce, pm.reshape([1]), acc))
 }
 
 /// The dense heads' losses (localiser): focal segmentation over every pixel, and L1
@@ -732,7 +629,6 @@ pub fn train(
     let total = per_epoch * tc.epochs;
     let n = cfg.points;
     let sizes = cfg.level_sizes();
-    let anchors = crate::geometry::so3::super_fibonacci(cfg.rot_bins);
     for epoch in info.epochs_done..tc.epochs {
         let te = std::time::Instant::now();
         // the epoch's order, then a producer thread drawing batches
@@ -774,7 +670,6 @@ pub fn train(
         };
         let mut sums = [0f64; 5];
         let mut coord_sum = 0f64;
-        let mut rot_sums = [0f64; 3];
         let mut steps = 0usize;
         progress.start(per_epoch as u64, &format!("epoch {}", epoch + 1));
         // where the epoch's time goes: waiting for the loader, forward, backward + step
@@ -816,15 +711,6 @@ pub fn train(
                 l.ctr = l.ctr + c;
             }
             let mut l_kp = l.seg.clone() * 2.0 + l.kp.clone() + l.ctr.clone();
-            if let Some(r) = out.rot.clone() {
-                let ts: Vec<_> = items.iter().map(|i| i.targets.rot).collect();
-                if let Some((ce, pm, acc)) = rot_losses(r, &ts, &anchors, &objects, &ad) {
-                    rot_sums[0] += f64::from(ce.clone().into_scalar::<f32>());
-                    rot_sums[1] += f64::from(pm.clone().into_scalar::<f32>());
-                    rot_sums[2] += acc;
-                    l_kp = l_kp + ce * ROT_CE_WEIGHT + pm;
-                }
-            }
             if let Some(c) = l.coord.clone() {
                 coord_sum += f64::from(c.clone().into_scalar::<f32>());
                 l_kp = l_kp + c;
@@ -913,16 +799,6 @@ pub fn train(
                 "epoch {}: coordinate loss {:.4}",
                 epoch + 1,
                 coord_sum / steps.max(1) as f64
-            ));
-        }
-        if cfg.rot_bins > 0 {
-            let s = steps.max(1) as f64;
-            log(&format!(
-                "epoch {}: rotation anchors: cross-entropy {:.3}, top-1 {:.1} %, point matching {:.4}",
-                epoch + 1,
-                rot_sums[0] / s,
-                100.0 * rot_sums[2] / s,
-                rot_sums[1] / s
             ));
         }
         let m = |i: usize| sums[i] / steps.max(1) as f64;
