@@ -278,6 +278,8 @@ fn summary_table(summaries: &[&EvalSummary], raw: bool) -> Table {
         "correct",
         acc,
         auc,
+        "mean_error_mm",
+        "missing",
     ]
     .iter()
     .map(|s| s.to_string())
@@ -291,7 +293,16 @@ fn summary_table(summaries: &[&EvalSummary], raw: bool) -> Table {
         Align::Right,
         Align::Right,
         Align::Right,
+        Align::Right,
+        Align::Right,
     ];
+    let err = |v: Option<f64>| -> Cell {
+        match (v, raw) {
+            (None, _) => Cell::from(""),
+            (Some(e), true) => Cell::from(format!("{e}")),
+            (Some(e), false) => Cell::from(format!("{e:.1}")),
+        }
+    };
     let mut rows = Vec::new();
     for s in summaries {
         for o in &s.objects {
@@ -304,8 +315,16 @@ fn summary_table(summaries: &[&EvalSummary], raw: bool) -> Table {
                 Cell::from(o.correct.to_string()),
                 frac(o.accuracy),
                 frac(o.auc),
+                err(o.mean_error_mm),
+                Cell::from(o.missing.to_string()),
             ]);
         }
+        // the mean error over every instance with an estimate, whatever its object
+        let (sum, k) = s.objects.iter().fold((0.0, 0usize), |(a, k), o| {
+            let with = o.n - o.missing;
+            (a + o.mean_error_mm.unwrap_or(0.0) * with as f64, k + with)
+        });
+        let missing: usize = s.objects.iter().map(|o| o.missing).sum();
         let n: usize = s.objects.iter().map(|o| o.n).sum();
         let correct: usize = s.objects.iter().map(|o| o.correct).sum();
         let mean_auc = if s.objects.is_empty() {
@@ -322,6 +341,8 @@ fn summary_table(summaries: &[&EvalSummary], raw: bool) -> Table {
             Cell::from(correct.to_string()),
             frac(s.mean_accuracy),
             frac(mean_auc),
+            err((k > 0).then(|| sum / k as f64)),
+            Cell::from(missing.to_string()),
         ]);
     }
     Table {

@@ -69,10 +69,11 @@ pub struct Args {
     #[arg(long)]
     oracle_centres: bool,
     /// How the second stage turns its outputs into a pose: `keypoints` (FFB6D's voted
-    /// keypoints and Kabsch) or `coords` (the rotation from a robust Kabsch of the
+    /// keypoints and Kabsch), `coords` (the rotation from a robust Kabsch of the
     /// coordinate head's dense model-frame correspondences, the translation that then fits
-    /// the voted centre and keypoints; models with a coordinate head).
-    #[arg(long, value_enum, default_value = "keypoints")]
+    /// the voted centre and keypoints; models with a coordinate head), or `auto`: coords
+    /// where the model has the head (the better fit, docs/results.md), else keypoints.
+    #[arg(long, value_enum, default_value = "auto")]
     fit: Fit,
     /// Whose frames to run on: default the model's (students aerosol, teachers clean).
     /// A plain BOP dataset has one set of frames, used whatever this says: say `aerosol`
@@ -93,6 +94,7 @@ enum Cond {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum Fit {
+    Auto,
     Keypoints,
     Coords,
 }
@@ -127,6 +129,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             anyhow::bail!("--oracle-centres needs a two-stage model (with a localiser)");
         }
         pred.oracle_centres = true;
+    }
+    if args.fit == Fit::Auto && pred.info.net.coord_head {
+        pred.fit_coords = true;
     }
     if args.fit == Fit::Coords {
         if !pred.info.net.coord_head {

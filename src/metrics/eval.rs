@@ -162,6 +162,9 @@ pub struct ObjectSummary {
     /// GT instances without any estimate.
     #[serde(default)]
     pub missing: usize,
+    /// Mean ADD(-S) error (mm) of the instances with an estimate (`None`: none had one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_error_mm: Option<f64>,
     /// Diameter (mm).
     #[serde(default)]
     pub diameter_mm: f64,
@@ -326,6 +329,10 @@ pub fn summarize(
             },
             auc: auc(&errors, AUC_MAX_MM),
             missing: mine.iter().filter(|r| r.error_mm.is_none()).count(),
+            mean_error_mm: {
+                let e: Vec<f64> = errors.iter().flatten().copied().collect();
+                (!e.is_empty()).then(|| e.iter().sum::<f64>() / e.len() as f64)
+            },
             diameter_mm: obj.diameter,
         });
     }

@@ -128,8 +128,8 @@ fn json_summary_exact_bytes() {
     let expected = format!(
         "{{\"schema_version\":1,\"predictions\":\"./predictions/p.csv\",\"split\":\"test\",\"threshold\":0.1,\
 \"targets\":\"visib_fract >= 0.1\",\"ignored_instances\":0,\
-\"objects\":[{{\"name\":\"disk\",\"obj_id\":2,\"metric\":\"adds\",\"n\":1,\"correct\":1,\"accuracy\":1.0,\"auc\":1.0,\"missing\":0,\"diameter_mm\":220.0}},\
-{{\"name\":\"cube\",\"obj_id\":1,\"metric\":\"add\",\"n\":3,\"correct\":1,\"accuracy\":0.3333333333333333,\"auc\":{cube_auc:?},\"missing\":1,\"diameter_mm\":{diam:?}}}],\
+\"objects\":[{{\"name\":\"disk\",\"obj_id\":2,\"metric\":\"adds\",\"n\":1,\"correct\":1,\"accuracy\":1.0,\"auc\":1.0,\"missing\":0,\"mean_error_mm\":21.0,\"diameter_mm\":220.0}},\
+{{\"name\":\"cube\",\"obj_id\":1,\"metric\":\"add\",\"n\":3,\"correct\":1,\"accuracy\":0.3333333333333333,\"auc\":{cube_auc:?},\"missing\":1,\"mean_error_mm\":3.5,\"diameter_mm\":{diam:?}}}],\
 \"mean_accuracy\":0.6666666666666666}}\n"
     );
     assert_eq!(out.stdout, expected);
@@ -256,4 +256,23 @@ fn predictions_for_another_split_or_other_ground_truth_are_refused() {
     let o = ra6d_in(Some(t.path()), &args("train"));
     o.expect_code(0);
     assert!(o.stderr.contains("no sidecar"), "{}", o.stderr);
+}
+
+#[test]
+fn the_text_table_has_auc_mean_error_and_missing() {
+    let t = tempfile::tempdir().unwrap();
+    write_eval_fixture(t.path());
+    let out = ra6d_in(Some(t.path()), &["eval", "--objects", "cube,disk"]);
+    out.expect_code(0);
+    let lines: Vec<&str> = out.stdout.lines().collect();
+    let cols = |l: &str| l.split_whitespace().map(str::to_string).collect::<Vec<_>>();
+    assert_eq!(
+        cols(lines[0])[6..],
+        ["accuracy_%", "auc_%", "mean_error_mm", "missing"]
+    );
+    // cube: errors 3 and 4 mm, one instance without an estimate; disk: 21 mm
+    assert_eq!(cols(lines[1])[8..], ["3.5", "1"]);
+    assert_eq!(cols(lines[2])[8..], ["21.0", "0"]);
+    // the mean row: (3 + 4 + 21) / 3 over the three estimates, 1 missing
+    assert_eq!(cols(lines[3])[4..], ["66.7", "82.8", "9.3", "1"]);
 }
