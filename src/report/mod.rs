@@ -479,6 +479,7 @@ mod tests {
                 accuracy: *a,
                 auc: 0.5,
                 missing: 0,
+                mean_error_mm: None,
                 diameter_mm: 100.0,
             })
             .collect();
