@@ -14,9 +14,10 @@ use std::process::Command;
 #[command(long_about)]
 pub struct Args {
     /// The sample data (a dataset with models/teacher, models/ra6d and, optionally,
-    /// models/ffb6d-aerosol).
-    #[arg(long, default_value = "sample_data")]
-    data: PathBuf,
+    /// models/ffb6d-aerosol); default `./sample_data`, else the `sample_data/` of the
+    /// source tree this executable was built from (so that `ra6d demo` runs anywhere).
+    #[arg(long)]
+    data: Option<PathBuf>,
     /// Output folder (created; the sample data is never written to).
     #[arg(long, default_value = "ra6d-demo")]
     out: PathBuf,
@@ -58,9 +59,27 @@ fn s(p: &Path) -> String {
     p.display().to_string()
 }
 
+/// The sample data to use: `--data`, `./sample_data`, or the source tree's.
+fn sample_data(given: Option<&Path>) -> PathBuf {
+    if let Some(d) = given {
+        return d.to_path_buf();
+    }
+    let here = PathBuf::from("sample_data");
+    if here.join("models").is_dir() {
+        return here;
+    }
+    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join("sample_data");
+    if built.join("models").is_dir() {
+        built
+    } else {
+        here
+    }
+}
+
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let t0 = std::time::Instant::now();
-    let models = args.data.join("models");
+    let src_data = sample_data(args.data.as_deref());
+    let models = src_data.join("models");
     for (name, need) in [("teacher", true), ("ra6d", true)] {
         if need && !models.join(name).join("config.json").exists() {
             anyhow::bail!(
@@ -71,9 +90,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     }
     if args.out.exists() {
         let canon_out = std::fs::canonicalize(&args.out)?;
-        let canon_data = std::fs::canonicalize(&args.data)?;
+        let canon_data = std::fs::canonicalize(&src_data)?;
         if canon_out.starts_with(&canon_data) || canon_data.starts_with(&canon_out) {
-            anyhow::bail!("--out must lie outside --data ({})", args.data.display());
+            anyhow::bail!("--out must lie outside --data ({})", src_data.display());
         }
     }
     let data = args.out.join("data");
@@ -88,8 +107,8 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             std::fs::copy(e.path(), data.join("models").join(e.file_name()))?;
         }
     }
-    copy_tree(&args.data.join("test"), &data.join("test"))?;
-    ui.info(format!("copied {}/test into {}", s(&args.data), s(&data)));
+    copy_tree(&src_data.join("test"), &data.join("test"))?;
+    ui.info(format!("copied {}/test into {}", s(&src_data), s(&data)));
     let ra6d = models.join("ra6d");
     let dehaze_model = ra6d.join("dehaze");
     let ds = s(&data);

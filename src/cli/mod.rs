@@ -10,6 +10,7 @@ mod eval;
 mod fog;
 mod infer;
 mod inspect;
+mod keypoints;
 mod progress;
 mod quality;
 mod refine;
@@ -75,6 +76,8 @@ enum Command {
     Sheet(sheet::Args),
     /// Restored images and attention maps (network, DCP, CAP or the pair target).
     Dehaze(dehaze::Args),
+    /// FFB6D's farthest-point keypoints of every object (models/keypoints.json).
+    Keypoints(keypoints::Args),
     /// Train the pose network: a teacher on clean frames, or a student distilled from it.
     Train(train::Args),
     /// Estimate poses with a trained pose model (writes a BOP results CSV + sidecar).
@@ -208,6 +211,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         Command::Eval(a) => eval::run(a, ui),
         Command::Table(a) => table::run(a, ui),
         Command::Inspect(a) => inspect::run(a, ui),
+        Command::Keypoints(a) => keypoints::run(a, ui),
         Command::Synth(a) => synth::run(a, ui),
         Command::Fog(a) => fog::run(a, ui),
         Command::Composite(a) => composite::run(a, ui),

@@ -6,6 +6,7 @@
 //! [`Condition::Clean`].
 
 pub mod bop;
+pub mod keypoints;
 pub mod provenance;
 pub mod results;
 pub mod validate;

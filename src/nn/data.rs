@@ -42,8 +42,7 @@ impl ObjectSet {
     /// Reads `models/keypoints.json` for `ids` (each needs `n_kp` keypoints).
     pub fn load(ds: &crate::dataset::Dataset, ids: &[u32], n_kp: usize) -> crate::Result<Self> {
         let path = ds.keypoints_path();
-        let all: std::collections::BTreeMap<u32, crate::synth::Keypoints> =
-            crate::dataset::bop::read_id_map(&path)?;
+        let all = crate::dataset::keypoints::read(ds)?;
         let mut keypoints: Vec<Vec<[f64; 3]>> = Vec::new();
         let mut centres = Vec::new();
         for id in ids {

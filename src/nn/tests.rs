@@ -531,7 +531,10 @@ fn preset_parameter_counts() {
     let cpu = PoseNet::new(&PoseNetConfig::cpu(), 10, 5, &dev).num_params();
     let paper = PoseNet::new(&PoseNetConfig::paper(), 10, 5, &dev).num_params();
     eprintln!("parameters: cpu {cpu}, paper {paper}");
-    assert!(cpu < 2_000_000 && paper > 10 * cpu);
+    // what the presets' docs say: the paper preset 35.7 M (FFB6D: 33.8 M), the cpu one
+    // under 1 M (10 point channels, 4 objects + background)
+    assert_eq!((paper as f64 / 1e5).round() / 10.0, 35.7, "paper: {paper}");
+    assert!(cpu < 1_000_000, "cpu: {cpu}");
 }
 
 /// The geometry's share of the accuracy: ground-truth segmentation and offsets with

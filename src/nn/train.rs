@@ -487,9 +487,10 @@ pub fn train(
         }
         t.objects.clone()
     } else if opts.objects.is_empty() {
-        let kp: std::collections::BTreeMap<u32, serde_json::Value> =
-            crate::dataset::bop::read_id_map(&ds.keypoints_path())?;
-        kp.keys().copied().collect()
+        crate::dataset::keypoints::read(ds)?
+            .keys()
+            .copied()
+            .collect()
     } else {
         opts.objects.clone()
     };

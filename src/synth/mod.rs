@@ -230,14 +230,7 @@ fn model_info(a: &Asset) -> ModelInfo {
     }
 }
 
-/// Keypoints file entry: 8 farthest-point keypoints and the bbox centre (mm, model frame).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct Keypoints {
-    /// 8 keypoints.
-    pub keypoints: Vec<[f64; 3]>,
-    /// Centre of the 3-D bounding box.
-    pub center: [f64; 3],
-}
+pub use crate::dataset::keypoints::Keypoints;
 
 fn write_models(out: &Path, assets: &[Asset]) -> Result<()> {
     let mut info = BTreeMap::new();
@@ -249,21 +242,9 @@ fn write_models(out: &Path, assets: &[Asset]) -> Result<()> {
             vec![format!("ra6d synth object {}", a.name), "units mm".into()],
         )?;
         info.insert(a.obj_id, model_info(a));
-        let c = a.mesh.aabb().map_or([0.0; 3], |b| {
-            let c = b.center();
-            [c.x, c.y, c.z]
-        });
         kps.insert(
             a.obj_id,
-            Keypoints {
-                keypoints: a
-                    .mesh
-                    .farthest_point_keypoints(8)
-                    .iter()
-                    .map(|p| [p.x, p.y, p.z])
-                    .collect(),
-                center: c,
-            },
+            Keypoints::of_mesh(&a.mesh, crate::dataset::keypoints::DEFAULT_COUNT),
         );
     }
     bop::write_id_map(&out.join("models").join("models_info.json"), &info)?;

@@ -321,7 +321,8 @@ fn demo_runs_the_pipeline_without_writing_into_the_sample_data() {
         .collect();
     let t = tempfile::tempdir().unwrap();
     let out = t.path().join("demo");
-    let o = ra6d(&["demo", "--data", s(&data), "--out", s(&out)]);
+    // from a directory without sample_data/: the source tree's is found
+    let o = crate::util::ra6d_in(Some(t.path()), &["demo", "--out", "demo"]);
     o.expect_code(0);
     // the comparison table (teacher on clean frames, the students on aerosol frames)
     // and the timing table

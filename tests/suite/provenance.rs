@@ -267,3 +267,75 @@ fn correlate_shards_merge_into_the_one_run_report_bit_for_bit() {
     r.expect_code(2);
     assert!(r.stderr.contains("part1.bin"), "{}", r.stderr);
 }
+
+#[test]
+fn keypoints_for_a_dataset_without_them() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path();
+    small_paired(d);
+    let kp = d.join("models/keypoints.json");
+    let synth_made = std::fs::read(&kp).unwrap();
+    std::fs::remove_file(&kp).unwrap();
+    // train points to the command
+    let r = ra6d(&[
+        "train",
+        "--dataset",
+        s(d),
+        "--split",
+        "test",
+        "--role",
+        "teacher",
+        "--preset",
+        "tiny",
+        "--epochs",
+        "1",
+        "--out",
+        s(&d.join("m")),
+    ]);
+    r.expect_code(2);
+    assert!(
+        r.stderr.contains("keypoints.json") && r.stderr.contains("ra6d keypoints"),
+        "{}",
+        r.stderr
+    );
+    // the command makes what synth wrote (the same farthest-point sampling, on the PLY's
+    // float32 vertices instead of synth's f64 mesh: equal within 1e-4 mm)
+    ra6d(&["keypoints", "--dataset", s(d), "-q"]).expect_code(0);
+    let nums = |b: &[u8]| -> Vec<f64> {
+        let v: serde_json::Value = serde_json::from_slice(b).unwrap();
+        let mut out = Vec::new();
+        for (_, o) in v.as_object().unwrap() {
+            for p in o["keypoints"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .chain([&o["center"]])
+            {
+                out.extend(p.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()));
+            }
+        }
+        out
+    };
+    let (a, b) = (nums(&std::fs::read(&kp).unwrap()), nums(&synth_made));
+    assert_eq!(a.len(), b.len());
+    assert_eq!(a.len(), 27, "8 keypoints + centre of one object");
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() < 1e-4, "{x} vs {y}");
+    }
+    // and keeps it unless forced
+    let r = ra6d(&["keypoints", "--dataset", s(d), "--count", "4"]);
+    r.expect_code(2);
+    assert!(r.stderr.contains("--force"), "{}", r.stderr);
+    ra6d(&[
+        "keypoints",
+        "--dataset",
+        s(d),
+        "--count",
+        "4",
+        "--force",
+        "-q",
+    ])
+    .expect_code(0);
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&kp).unwrap()).unwrap();
+    assert_eq!(v["6"]["keypoints"].as_array().unwrap().len(), 4);
+}
