@@ -175,3 +175,44 @@ impl DepthMap {
         }
     }
 }
+
+/// Box-downscales an image by an integer factor (each output pixel the rounded mean of
+/// a factor × factor block; a remainder at the right and bottom is dropped).
+pub fn downscale(img: &RgbImage, factor: usize) -> RgbImage {
+    let f = factor.max(1);
+    let size = ImageSize::new(img.width() / f, img.height() / f);
+    let mut out = RgbImage::new(size);
+    for v in 0..size.height {
+        for u in 0..size.width {
+            let mut acc = [0u32; 3];
+            for dv in 0..f {
+                for du in 0..f {
+                    let p = img.pixel(u * f + du, v * f + dv);
+                    for c in 0..3 {
+                        acc[c] += u32::from(p[c]);
+                    }
+                }
+            }
+            let n = (f * f) as u32;
+            out.pixel_mut(u, v)
+                .copy_from_slice(&acc.map(|a| ((a + n / 2) / n) as u8));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn downscale_averages_blocks() {
+        let mut img = RgbImage::filled(ImageSize::new(5, 4), 100);
+        img.pixel_mut(0, 0).copy_from_slice(&[0, 0, 0]);
+        let d = downscale(&img, 2);
+        // the fifth column is dropped; (0 + 3 × 100) / 4 = 75
+        assert_eq!(d.size(), ImageSize::new(2, 2));
+        assert_eq!(d.pixel(0, 0), &[75, 75, 75]);
+        assert_eq!(d.pixel(1, 1), &[100, 100, 100]);
+    }
+}

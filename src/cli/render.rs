@@ -317,7 +317,7 @@ fn render_frame(inp: &Inputs<'_>, f: &FrameRef, ui: &Ui) -> anyhow::Result<(RgbI
     }
     let out = draw::side_by_side(&img, &panel);
     let out = if inp.scale > 1 {
-        sheet::downscale(&out, inp.scale)
+        ra6d::image::downscale(&out, inp.scale)
     } else {
         out
     };

@@ -76,7 +76,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             }
             rows.push(
                 row.iter()
-                    .map(|t| sheet::downscale(t, args.scale))
+                    .map(|t| ra6d::image::downscale(t, args.scale))
                     .collect::<Vec<_>>(),
             );
         }

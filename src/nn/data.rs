@@ -224,7 +224,7 @@ pub fn network_image(img: &RgbImage, scale: f64) -> RgbImage {
     if f <= 1 {
         img.clone()
     } else {
-        crate::report::sheet::downscale(img, f)
+        crate::image::downscale(img, f)
     }
 }
 

@@ -51,30 +51,6 @@ pub fn map_to_rgb(map: &FloatMap, lo: f64, hi: f64) -> RgbImage {
     RgbImage::from_vec(map.size(), data).unwrap_or_else(|_| RgbImage::new(map.size()))
 }
 
-/// Box-downscales an image by an integer factor.
-pub fn downscale(img: &RgbImage, factor: usize) -> RgbImage {
-    let f = factor.max(1);
-    let size = ImageSize::new(img.width() / f, img.height() / f);
-    let mut out = RgbImage::new(size);
-    for v in 0..size.height {
-        for u in 0..size.width {
-            let mut acc = [0u32; 3];
-            for dv in 0..f {
-                for du in 0..f {
-                    let p = img.pixel(u * f + du, v * f + dv);
-                    for c in 0..3 {
-                        acc[c] += u32::from(p[c]);
-                    }
-                }
-            }
-            let n = (f * f) as u32;
-            out.pixel_mut(u, v)
-                .copy_from_slice(&acc.map(|a| ((a + n / 2) / n) as u8));
-        }
-    }
-    out
-}
-
 /// Tiles `rows` of equally sized images into one sheet with `gap` px of white between.
 pub fn tile(rows: &[Vec<RgbImage>], gap: usize) -> RgbImage {
     let cols = rows.iter().map(Vec::len).max().unwrap_or(0);
@@ -114,8 +90,5 @@ mod tests {
         assert_eq!(s.size(), ImageSize::new(2 * 4 + 3, 2 * 2 + 3));
         assert_eq!(s.pixel(0, 0), &[255, 255, 255]);
         assert_eq!(s.pixel(1, 1), &[10, 10, 10]);
-        let d = downscale(&RgbImage::filled(ImageSize::new(4, 4), 100), 2);
-        assert_eq!(d.size(), ImageSize::new(2, 2));
-        assert_eq!(d.pixel(1, 1), &[100, 100, 100]);
     }
 }
