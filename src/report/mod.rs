@@ -72,7 +72,7 @@ pub const MISSING: &str = "–";
 pub const CHECK: &str = "✓";
 
 /// The stages of a timing table, in pipeline order.
-pub const TIMING_STAGES: [&str; 6] = ["dehaze", "agp", "network", "voting", "fit", "total"];
+pub const TIMING_STAGES: [&str; 7] = ["read", "dehaze", "agp", "network", "voting", "fit", "total"];
 
 /// Which paper table to build.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -270,10 +270,11 @@ fn timing(summaries: &[EvalSummary]) -> Table {
             .and_then(|m| m.get(st))
             .and_then(Value::as_f64)
     };
+    // a column that shows 0.0 everywhere says nothing
     stages.retain(|st| {
         summaries
             .iter()
-            .any(|s| value(s, st).is_some_and(|v| v != 0.0))
+            .any(|s| value(s, st).is_some_and(|v| v.abs() >= 0.05))
     });
     let mut header = vec!["method".to_string()];
     header.extend(stages.iter().map(|s| format!("{s}_ms")));

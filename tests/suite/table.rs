@@ -100,7 +100,7 @@ fn summary(
 #[test]
 fn labels_stay_distinct_and_the_timing_table_reads_in_pipeline_order() {
     let t = tempfile::tempdir().unwrap();
-    let timing = serde_json::json!({"total": 30.0, "fit": 1.0, "network": 20.0, "dehaze": 9.0, "voting": 0.0});
+    let timing = serde_json::json!({"total": 30.0, "fit": 1.0, "network": 20.0, "dehaze": 9.0, "voting": 0.0, "agp": 0.01, "read": 2.0});
     let docs = serde_json::json!([
         summary("runs/a.csv", "ra6d", Some(timing.clone())),
         summary("runs/b.csv", "ra6d", Some(timing)),
@@ -119,10 +119,11 @@ fn labels_stay_distinct_and_the_timing_table_reads_in_pipeline_order() {
     assert!(rows[2].contains(",other,"), "{}", c.stdout);
     let tm = ra6d(&["table", "--kind", "timing", "--format", "csv", s(&f)]);
     tm.expect_code(0);
-    // pipeline order, `total` last, the always-zero voting column left out
+    // pipeline order (reading first), `total` last, the columns that show 0.0 everywhere
+    // (voting 0, agp 0.01) left out
     assert_eq!(
         tm.stdout.lines().next().unwrap(),
-        "method,dehaze_ms,network_ms,fit_ms,total_ms"
+        "method,read_ms,dehaze_ms,network_ms,fit_ms,total_ms"
     );
     assert!(
         tm.stderr.contains("runs/c.csv") && tm.stderr.contains("no per-stage timing"),
