@@ -742,15 +742,7 @@ fn aggregate(
     scene_rows.extend(object_rows);
     let attention_by = match cfg.source {
         AttentionSource::Files => {
-            let scenes: Vec<&Scene> = {
-                let mut v: Vec<&Scene> = Vec::new();
-                for (_, sc, _, _) in jobs {
-                    if !v.iter().any(|s| s.id == sc.id) {
-                        v.push(sc);
-                    }
-                }
-                v
-            };
+            let scenes = crate::dataset::provenance::distinct(jobs.iter().map(|j| &j.1));
             crate::dataset::provenance::summary(
                 &scenes,
                 crate::dataset::provenance::Derived::Attention,

@@ -53,15 +53,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         .collect();
     // whose restored images these are
     let restored_by = if args.images == Images::Restored {
-        let scenes: Vec<&ra6d::dataset::Scene> = {
-            let mut v: Vec<&ra6d::dataset::Scene> = Vec::new();
-            for (sc, _, _) in &jobs {
-                if !v.iter().any(|s| s.id == sc.id) {
-                    v.push(sc);
-                }
-            }
-            v
-        };
+        let scenes = ra6d::dataset::provenance::distinct(jobs.iter().map(|j| &j.0));
         let (line, json) = ra6d::dataset::provenance::summary(
             &scenes,
             ra6d::dataset::provenance::Derived::Restored,

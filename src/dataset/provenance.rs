@@ -133,15 +133,26 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     h
 }
 
-/// The distinct scenes of the frames `keep` selects, in order.
-pub fn scenes_of(frames: &[super::FrameRef], keep: impl Fn(usize) -> bool) -> Vec<&Scene> {
-    let mut scenes: Vec<&Scene> = Vec::new();
-    for (i, f) in frames.iter().enumerate() {
-        if keep(i) && !scenes.iter().any(|s| s.id == f.scene.id) {
-            scenes.push(&f.scene);
+/// The distinct scenes among `scenes`, in order of first appearance.
+pub fn distinct<'a>(scenes: impl IntoIterator<Item = &'a Scene>) -> Vec<&'a Scene> {
+    let mut out: Vec<&Scene> = Vec::new();
+    for s in scenes {
+        if !out.iter().any(|o| o.id == s.id) {
+            out.push(s);
         }
     }
-    scenes
+    out
+}
+
+/// The distinct scenes of the frames `keep` selects, in order.
+pub fn scenes_of(frames: &[super::FrameRef], keep: impl Fn(usize) -> bool) -> Vec<&Scene> {
+    distinct(
+        frames
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| keep(*i))
+            .map(|(_, f)| &f.scene),
+    )
 }
 
 /// The record of `what` in `scene`, if there is one.
