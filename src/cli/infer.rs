@@ -219,6 +219,10 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
                 "mean_centre_error_over_diameter": c.centre_err_sum / c.matched.max(1) as f64,
                 "crops": c.crops,
                 "share_on_object": c.share(),
+                "seg_precision": c.seg_both as f64 / c.seg_predicted.max(1) as f64,
+                "seg_recall": c.seg_both as f64 / c.seg_truth.max(1) as f64,
+                "recall_with_gt_segmentation":
+                    c.oracle_seg_localised as f64 / c.instances.max(1) as f64,
             })
         };
         let objects: serde_json::Map<String, serde_json::Value> = by_obj

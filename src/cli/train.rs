@@ -33,7 +33,7 @@ pub struct Args {
     #[arg(long, value_enum)]
     role: RoleArg,
     /// Architecture preset (students take their teacher's).
-    #[arg(long, default_value = "cpu", value_parser = ["cpu", "dense", "localiser", "paper", "tiny", "tiny-crop"])]
+    #[arg(long, default_value = "cpu", value_parser = ["cpu", "dense", "dense-localiser", "localiser", "paper", "tiny", "tiny-crop"])]
     preset: String,
     /// Objects (names or ids); default every object of the dataset.
     #[arg(long, value_name = "LIST")]
@@ -66,6 +66,11 @@ pub struct Args {
     /// Fraction of points (highest attention) the distillation loss uses.
     #[arg(long, default_value_t = TrainConfig::default().distill_top, value_parser = super::range::share)]
     distill_top: f64,
+    /// Localisers (dense heads): the share of the segmentation loss spread over the
+    /// classes present instead of the pixels (0: a plain mean, where the background's
+    /// ~98 % of the pixels dominate; 1: every class present weighs the same)
+    #[arg(long, default_value_t = TrainConfig::default().seg_balance, value_parser = super::range::fraction)]
+    seg_balance: f64,
     /// No distillation loss.
     #[arg(long)]
     no_distill: bool,
@@ -206,6 +211,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             lambda_kp: args.lambda_kp,
             lambda_distill: args.lambda_distill,
             distill_top: args.distill_top,
+            seg_balance: args.seg_balance,
             seed: args.seed,
             augment: !args.no_augment,
         },

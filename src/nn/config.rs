@@ -190,6 +190,22 @@ impl PoseNetConfig {
         }
     }
 
+    /// The first stage as a 2-D network (`dense`, no point branch): the organised AGP of
+    /// the whole frame at quarter resolution (160×120), the `dense` preset's encoder and
+    /// decoder, and the dense heads for segmentation and centre offsets.
+    pub fn dense_localiser() -> Self {
+        PoseNetConfig {
+            preset: "dense-localiser".into(),
+            crop: None,
+            pixel_heads: true,
+            coord_head: false,
+            offset_skip: false,
+            image_scale: 0.25,
+            points: 1024,
+            ..Self::dense()
+        }
+    }
+
     /// A very small network for tests.
     pub fn tiny() -> Self {
         PoseNetConfig {
@@ -236,6 +252,7 @@ impl PoseNetConfig {
             "tiny" => Some(Self::tiny()),
             "localiser" => Some(Self::localiser()),
             "dense" => Some(Self::dense()),
+            "dense-localiser" => Some(Self::dense_localiser()),
             "tiny-crop" => Some(Self::tiny_crop()),
             _ => None,
         }
@@ -359,6 +376,11 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Colour jitter and blur on the training images.
     pub augment: bool,
+    /// Dense heads (a localiser): the share of the segmentation loss's weight spread
+    /// over the classes present rather than over the pixels (see `train::seg_weights`);
+    /// 0 for models trained before it existed.
+    #[serde(default)]
+    pub seg_balance: f64,
 }
 
 impl Default for TrainConfig {
@@ -374,6 +396,7 @@ impl Default for TrainConfig {
             distill_top: 0.3,
             seed: 0,
             augment: true,
+            seg_balance: 0.5,
         }
     }
 }

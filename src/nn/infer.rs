@@ -331,6 +331,22 @@ impl Predictor {
         rng: &mut rand_chacha::ChaCha8Rng,
         t: &mut StageTimes,
     ) -> Vec<Detection> {
+        self.predict_whole_probed(view, k, rng, t, &[], None)
+    }
+
+    /// [`Self::predict_whole`], and with `probe` (a localiser under `--stage-report`,
+    /// `labels` the frame's full-resolution classes) what the dense heads did: per
+    /// class, segmented pixels against the ground truth, and the centre voted by the
+    /// pixels of the GT mask (the segmentation taken as perfect).
+    fn predict_whole_probed(
+        &self,
+        view: &data::View,
+        k: &crate::camera::Intrinsics,
+        rng: &mut rand_chacha::ChaCha8Rng,
+        t: &mut StageTimes,
+        labels: &[u8],
+        probe: Option<&mut Vec<PixelProbe>>,
+    ) -> Vec<Detection> {
         let ta = Instant::now();
         let mut cfg = self.info.net.clone();
         cfg.points = self.points;
@@ -342,7 +358,7 @@ impl Predictor {
             view,
             k,
             &pixels,
-            &[],
+            labels,
             self.info.in_dim == 10,
             [0.0; 3],
         );
@@ -375,6 +391,9 @@ impl Predictor {
             // the dense heads' centres replace the points' (a localiser)
             let tv = Instant::now();
             let centres = pixel_centres(&sample, &ps, &pc, classes, &self.mean_shift, 10);
+            if let Some(probe) = probe {
+                *probe = probe_pixels(&sample, &ps, &pc, classes, &self.mean_shift);
+            }
             let mut out = Vec::new();
             for (ci, &obj_id) in self.objects.ids.iter().enumerate() {
                 let Some((c, score)) = centres[ci] else {
@@ -501,6 +520,17 @@ pub struct StageCheck {
     pub centre_err_sum: f64,
     /// Instances for which the localiser gave an estimate of the object at all.
     pub matched: usize,
+    /// Dense heads, summed over instances: pixels with depth segmented as the object,
+    /// pixels of its GT mask (`mask_visib`), and pixels in both (at the localiser's
+    /// resolution). 0 without dense heads.
+    pub seg_predicted: usize,
+    /// See `seg_predicted`.
+    pub seg_truth: usize,
+    /// See `seg_predicted`.
+    pub seg_both: usize,
+    /// Instances whose centre, voted by the pixels of the GT mask alone, is within
+    /// 0.25 d: the recall with a perfect segmentation.
+    pub oracle_seg_localised: usize,
 }
 
 impl StageCheck {
@@ -512,6 +542,10 @@ impl StageCheck {
         self.share_sum += o.share_sum;
         self.centre_err_sum += o.centre_err_sum;
         self.matched += o.matched;
+        self.seg_predicted += o.seg_predicted;
+        self.seg_truth += o.seg_truth;
+        self.seg_both += o.seg_both;
+        self.oracle_seg_localised += o.oracle_seg_localised;
     }
 
     /// Localiser recall (centre within 0.25 d).
@@ -558,7 +592,9 @@ impl Predictor {
         let mut t = StageTimes::default();
         let mut rng = data::rng_for(seed, u64::from(f.scene.id), u64::from(f.im_id));
         let lview = loc.view(&raw, &mut t)?;
-        let found = loc.predict_whole(&lview, &k, &mut rng, &mut t);
+        let mut probe = Vec::new();
+        let found =
+            loc.predict_whole_probed(&lview, &k, &mut rng, &mut t, &labels, Some(&mut probe));
         let view = self.view(&raw, &mut t)?;
         let mut all = std::collections::BTreeMap::new();
         for (j, e) in gt.iter().enumerate() {
@@ -576,6 +612,16 @@ impl Predictor {
             out.instances += 1;
             let g = self.objects.posed_centre(cls, &e.pose());
             let diam = self.objects.diameters[cls - 1];
+            if let Some(p) = probe.get(cls - 1) {
+                out.seg_predicted += p.predicted;
+                out.seg_truth += p.truth;
+                out.seg_both += p.both;
+                if p.oracle_centre
+                    .is_some_and(|c| (c - g).norm() / diam <= 0.25)
+                {
+                    out.oracle_seg_localised += 1;
+                }
+            }
             let Some(d) = found.iter().find(|d| d.obj_id == e.obj_id) else {
                 continue;
             };
@@ -632,8 +678,55 @@ pub(crate) fn pixel_centres(
             if votes.len() < min_pixels {
                 return None;
             }
+            // MeanShift costs votes × seeds: an even subsample of at most 1,500 votes
+            let step = votes.len().div_ceil(1500);
+            let votes: Vec<Vector3<f64>> = votes.into_iter().step_by(step).collect();
             let m = mean_shift(&votes, ms)?;
-            Some((m.centre, m.inliers.len() as f64 / valid as f64))
+            Some((m.centre, (m.inliers.len() * step) as f64 / valid as f64))
+        })
+        .collect()
+}
+
+/// What a localiser's dense heads did for one class of a frame (see
+/// [`StageCheck`]): pixels with depth segmented as the class, in its GT mask, in both;
+/// and the centre voted by the GT mask's pixels.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct PixelProbe {
+    pub predicted: usize,
+    pub truth: usize,
+    pub both: usize,
+    pub oracle_centre: Option<Vector3<f64>>,
+}
+
+/// Per class (index `cls - 1`), a [`PixelProbe`] of the dense heads' outputs against
+/// the sample's pixel labels.
+fn probe_pixels(
+    sample: &data::Sample,
+    seg: &[f32],
+    ctr: &[f32],
+    classes: usize,
+    ms: &MeanShiftConfig,
+) -> Vec<PixelProbe> {
+    let label = argmax_rows(seg, classes);
+    let mut onehot = vec![0f32; label.len() * classes];
+    for (i, &l) in sample.pix_labels.iter().enumerate() {
+        onehot[i * classes + l as usize] = 1.0;
+    }
+    let oracle = pixel_centres(sample, &onehot, ctr, classes, ms, 10);
+    (1..classes)
+        .map(|cls| {
+            let mut p = PixelProbe {
+                oracle_centre: oracle[cls - 1].map(|(c, _)| c),
+                ..PixelProbe::default()
+            };
+            let pixels = label.iter().zip(&sample.pix_labels).zip(&sample.pix_valid);
+            for ((&l, &g), _) in pixels.filter(|(_, &v)| v) {
+                let (a, b) = (l == cls, g as usize == cls);
+                p.predicted += usize::from(a);
+                p.truth += usize::from(b);
+                p.both += usize::from(a && b);
+            }
+            p
         })
         .collect()
 }

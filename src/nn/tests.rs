@@ -3,7 +3,7 @@
 use super::config::PoseNetConfig;
 use super::data::{self, Frame, ObjectSet, View};
 use super::net::{stride_size, PoseNet};
-use super::train::{distill_loss, distill_weights, kp_losses};
+use super::train::{distill_loss, distill_weights, kp_losses, seg_weights};
 use crate::camera::Intrinsics;
 use crate::geometry::Pose;
 use crate::image::{DepthMap, Image, ImageSize, RgbImage};
@@ -246,6 +246,26 @@ fn distill_weights_keep_the_top_fraction() {
 }
 
 #[test]
+fn seg_weights_mix_the_pixel_mean_and_the_class_mean() {
+    // three background pixels and one object pixel
+    let l = [0i64, 0, 0, 1];
+    let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
+    assert!(close(&seg_weights(&l, 0.0), &[0.25; 4]));
+    // balanced: each class 1/2, spread over its pixels
+    assert!(close(
+        &seg_weights(&l, 1.0),
+        &[1.0 / 6.0, 1.0 / 6.0, 1.0 / 6.0, 0.5]
+    ));
+    // half and half: 0.5·0.25 + 0.5·(1/6) and 0.5·0.25 + 0.5·0.5
+    let h = seg_weights(&l, 0.5);
+    assert!(close(
+        &h,
+        &[0.208_333_33, 0.208_333_33, 0.208_333_33, 0.375]
+    ));
+    assert!((h.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+}
+
+#[test]
 fn save_then_load_gives_identical_outputs() {
     let cfg = PoseNetConfig::tiny();
     let dev = Device::flex();
@@ -462,10 +482,26 @@ fn a_widened_teacher_trains_as_a_student_and_starts_equal() {
         .map(|(x, y)| (x - y).abs())
         .fold(0f32, f32::max);
     assert!(diff < 1e-5, "widened network differs by {diff}");
-    let out = student.forward(&data::batch(&[&s10], &ad));
-    let g = GradientsParams::from_grads(out.kp.abs().mean().backward(), &student);
+    // and it trains: a few Adam steps on one batch lower the loss
+    let batch = data::batch(&[&s10], &ad);
+    let loss = |n: &PoseNet| -> f32 {
+        n.valid()
+            .forward(&data::batch(&[&s10], &base))
+            .kp
+            .abs()
+            .mean()
+            .into_scalar::<f32>()
+    };
+    let before = loss(&student);
     let mut opt = AdamConfig::new().init();
-    let _ = opt.step(1e-3, student, g);
+    let mut student = student;
+    for _ in 0..5 {
+        let out = student.forward(&batch);
+        let g = GradientsParams::from_grads(out.kp.abs().mean().backward(), &student);
+        student = opt.step(1e-2, student, g);
+    }
+    let after = loss(&student);
+    assert!(after < 0.9 * before, "loss {before} → {after}");
 }
 
 /// The dense network (`dense`): the organised crop as a 7-channel image (8 with
@@ -739,7 +775,7 @@ fn dense_heads_train_and_exact_pixel_offsets_vote_the_centre() {
         let (ps, pc) = out.pixels.clone().unwrap();
         assert_eq!(ps.dims(), [300, 2]);
         assert_eq!(pc.dims(), [300, 3]);
-        let (a, b) = super::train::pixel_losses(ps, pc, &[&s], &[&t], &ad);
+        let (a, b) = super::train::pixel_losses(ps, pc, &[&s], &[&t], 0.0, &ad);
         let loss = a * 2.0 + b;
         let v = loss.clone().into_scalar::<f32>();
         if step == 0 {

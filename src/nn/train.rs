@@ -344,13 +344,15 @@ pub fn kp_losses(
     }
 }
 
-/// The dense heads' losses (localiser): focal segmentation over every pixel, and L1
+/// The dense heads' losses (localiser): focal segmentation over every pixel (weighted by
+/// [`seg_weights`] with `seg_balance`), and L1
 /// centre offsets summed over xyz, averaged over each sample's object pixels with depth.
 pub fn pixel_losses(
     seg: Tensor<2>,
     ctr: Tensor<2>,
     samples: &[&Sample],
     targets: &[&Targets],
+    seg_balance: f32,
     dev: &Device,
 ) -> (Tensor<1>, Tensor<1>) {
     let b = samples.len();
@@ -360,10 +362,14 @@ pub fn pixel_losses(
         .iter()
         .flat_map(|s| s.pix_labels.iter().map(|&l| i64::from(l)))
         .collect();
+    let sw_lab = lab.clone();
     let lab_t: Tensor<2, Int> = Tensor::from_data(TensorData::new(lab, [rows, 1]), dev);
     let logp = log_softmax(seg, 1).gather(1, lab_t);
     let pt = logp.clone().exp();
-    let l_seg = ((pt.neg() + 1.0).powi_scalar(2) * logp).neg().mean();
+    let focal = ((pt.neg() + 1.0).powi_scalar(2) * logp).neg();
+    let sw = seg_weights(&sw_lab, seg_balance);
+    let sw_t: Tensor<2> = Tensor::from_data(TensorData::new(sw, [rows, 1]), dev);
+    let l_seg = (focal * sw_t).sum();
     let w: Vec<f32> = samples
         .iter()
         .flat_map(|s| {
@@ -383,6 +389,23 @@ pub fn pixel_losses(
     let d = (ctr - t).abs() * w_t.expand([rows, 3]);
     let per = d.reshape([b, hw, 3]).sum_dim(2).sum_dim(1).reshape([b, 1]);
     (l_seg, (per / count).mean())
+}
+
+/// Per-pixel weights of the segmentation loss, summing to 1: `1 − balance` of the
+/// weight spread evenly over the pixels (a plain mean), `balance` spread evenly over the
+/// classes present and, within a class, over its pixels (a class-balanced mean: an
+/// object that covers 1 % of the frame weighs as much as the background).
+pub fn seg_weights(labels: &[i64], balance: f32) -> Vec<f32> {
+    let n = labels.len().max(1) as f32;
+    let mut count = std::collections::BTreeMap::<i64, usize>::new();
+    for &l in labels {
+        *count.entry(l).or_default() += 1;
+    }
+    let k = count.len().max(1) as f32;
+    labels
+        .iter()
+        .map(|l| (1.0 - balance) / n + balance / (k * count[l] as f32))
+        .collect()
 }
 
 /// Weights of the distillation loss at one level: the `top` fraction of each sample's
@@ -440,9 +463,10 @@ pub fn train(
         || tc.lr.is_nan()
         || tc.lr <= 0.0
         || !(tc.distill_top > 0.0 && tc.distill_top <= 1.0)
+        || !(0.0..=1.0).contains(&tc.seg_balance)
     {
         return Err(Error::Usage(
-            "--epochs and --batch must be positive, --lr > 0, --distill-top in (0, 1]".into(),
+            "--epochs and --batch must be positive, --lr > 0, --distill-top in (0, 1], --seg-balance in [0, 1]".into(),
         ));
     }
     if tc.role == Role::Student {
@@ -707,7 +731,7 @@ pub fn train(
             if let Some((ps, pc)) = out.pixels.clone() {
                 // the localiser's dense heads, reported with the point terms
                 let ts: Vec<&Targets> = items.iter().map(|i| &i.targets).collect();
-                let (a, c) = pixel_losses(ps, pc, &samples, &ts, &ad);
+                let (a, c) = pixel_losses(ps, pc, &samples, &ts, tc.seg_balance as f32, &ad);
                 l.seg = l.seg + a;
                 l.ctr = l.ctr + c;
             }

@@ -419,6 +419,11 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
     assert!(inst >= 4, "{r}");
     let rec = r["overall"]["recall"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&rec));
+    // what the localiser's segmentation did, and the recall it would have with the GT's
+    for k in ["seg_precision", "seg_recall", "recall_with_gt_segmentation"] {
+        let v = r["overall"][k].as_f64().unwrap_or(-1.0);
+        assert!((0.0..=1.0).contains(&v), "{k}: {r}");
+    }
     // on the GT centres every instance gets a crop, so every object of a frame an estimate
     let o = ra6d(&[
         "infer",

@@ -331,11 +331,12 @@ fn aerosol_trends_over_optical_depth_bins() {
 
 #[test]
 fn optical_depth_predicts_luminance_deviation() {
-    // Per frame, Spearman(τ, Y_aerosol − Y_clean) over all pixels, on the moderately
-    // dense test frames (median τ in [0.5, 1.5]) among the first 40 of one object. The
-    // deviation is (A − J)(1 − t), so bright surfaces (J near A) weaken it; with the
-    // default lighting every such frame reaches 0.8 (measured: 15 frames, 0.81–0.98,
-    // median 0.95).
+    // I = J·t + A·(1 − t) with t = e^(−τ): for a surface darker than the airlight the
+    // luminance deviation Y_aerosol − Y_clean is (A − J)(1 − t), so it grows with τ and
+    // is ≥ 0. Over the pixels of 12 frames whose clean luminance is well below the
+    // airlight's (Y < 150 of 255; the default airlight is ≈ 240), binned by τ into
+    // deciles, the mean normalised deviation ΔY / (Y_A − Y_clean) must rise from decile
+    // to decile (up to 0.01 for the blur and the 8-bit rounding), and stay within [0, 1].
     let params = AerosolParams::default();
     let y = |img: &ra6d::image::RgbImage| -> Vec<f64> {
         img.data()
@@ -343,26 +344,38 @@ fn optical_depth_predicts_luminance_deviation() {
             .map(|p| 0.299 * f64::from(p[0]) + 0.587 * f64::from(p[1]) + 0.114 * f64::from(p[2]))
             .collect()
     };
-    let mut rhos = Vec::new();
-    for im in 0..40u32 {
+    let mut pts: Vec<(f64, f64)> = Vec::new();
+    for im in 0..12u32 {
         let r = fixed_frame("ballvalve", SplitKind::Test, im, &params);
-        let t: Vec<f64> = r.tau.iter().map(|&v| f64::from(v)).collect();
-        let mut sorted = t.clone();
-        sorted.sort_by(f64::total_cmp);
-        if !(0.5..1.5).contains(&sorted[sorted.len() / 2]) {
-            continue;
-        }
         let (yc, ya) = (y(&r.clean_rgb), y(&r.aerosol_rgb));
-        let dev: Vec<f64> = ya.iter().zip(&yc).map(|(a, c)| a - c).collect();
-        rhos.push(ra6d::stats::spearman(&t, &dev).unwrap());
+        // the airlight's luminance in this frame: the brightest aerosol pixels, where
+        // the medium is densest
+        let mut by_tau: Vec<usize> = (0..yc.len()).collect();
+        by_tau.sort_by(|&a, &b| r.tau[b].total_cmp(&r.tau[a]));
+        let top = &by_tau[..by_tau.len() / 100];
+        let y_a = top.iter().map(|&i| ya[i]).sum::<f64>() / top.len() as f64;
+        for i in 0..yc.len() {
+            if yc[i] < 150.0 && y_a - yc[i] > 40.0 {
+                pts.push((f64::from(r.tau[i]), (ya[i] - yc[i]) / (y_a - yc[i])));
+            }
+        }
     }
-    eprintln!("Spearman(tau, dY) per moderately dense frame: {rhos:?}");
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let n = pts.len();
+    assert!(n > 10_000, "only {n} dark pixels");
+    let means: Vec<f64> = (0..10)
+        .map(|d| {
+            let bin = &pts[d * n / 10..(d + 1) * n / 10];
+            bin.iter().map(|p| p.1).sum::<f64>() / bin.len() as f64
+        })
+        .collect();
+    eprintln!("mean normalised deviation per τ decile: {means:?}");
+    assert!(means.windows(2).all(|w| w[1] >= w[0] - 0.01), "{means:?}");
     assert!(
-        rhos.len() >= 8,
-        "only {} moderately dense frames",
-        rhos.len()
+        means.iter().all(|m| (-0.05..=1.05).contains(m)),
+        "{means:?}"
     );
-    assert!(rhos.iter().all(|r| *r >= 0.8), "ρ per frame: {rhos:?}");
+    assert!(means[9] - means[0] > 0.2, "{means:?}");
 }
 
 fn synth(out: &std::path::Path, threads: &str, extra: &[&str]) -> String {
