@@ -33,7 +33,7 @@ pub struct Args {
     #[arg(long, value_enum)]
     role: RoleArg,
     /// Architecture preset (students take their teacher's).
-    #[arg(long, default_value = "cpu", value_parser = ["cpu", "dense", "dense-localiser", "localiser", "paper", "tiny", "tiny-crop"])]
+    #[arg(long, default_value = "cpu", value_parser = ["cpu", "dense", "localiser", "paper", "tiny", "tiny-crop"])]
     preset: String,
     /// Objects (names or ids); default every object of the dataset.
     #[arg(long, value_name = "LIST")]

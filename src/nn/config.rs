@@ -190,22 +190,6 @@ impl PoseNetConfig {
         }
     }
 
-    /// The first stage as a 2-D network (`dense`, no point branch): the organised AGP of
-    /// the whole frame at quarter resolution (160×120), the `dense` preset's encoder and
-    /// decoder, and the dense heads for segmentation and centre offsets.
-    pub fn dense_localiser() -> Self {
-        PoseNetConfig {
-            preset: "dense-localiser".into(),
-            crop: None,
-            pixel_heads: true,
-            coord_head: false,
-            offset_skip: false,
-            image_scale: 0.25,
-            points: 1024,
-            ..Self::dense()
-        }
-    }
-
     /// A very small network for tests.
     pub fn tiny() -> Self {
         PoseNetConfig {
@@ -252,7 +236,6 @@ impl PoseNetConfig {
             "tiny" => Some(Self::tiny()),
             "localiser" => Some(Self::localiser()),
             "dense" => Some(Self::dense()),
-            "dense-localiser" => Some(Self::dense_localiser()),
             "tiny-crop" => Some(Self::tiny_crop()),
             _ => None,
         }
