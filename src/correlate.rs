@@ -602,7 +602,7 @@ pub fn correlate(ds: &Dataset, cfg: &CorrelateConfig, progress: &dyn Progress) -
 pub fn correlate_partial(
     ds: &Dataset,
     cfg: &CorrelateConfig,
-    shard: crate::progress::Shard,
+    shard: crate::batch::Shard,
     progress: &dyn Progress,
 ) -> Result<Partial> {
     let (jobs, ids) = plan(ds, cfg)?;

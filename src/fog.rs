@@ -15,12 +15,13 @@
 //! JSON files and `models/` are copied. Every frame is seeded from the seed and its ids only;
 //! a frame whose files and record (`<scene>/.ra6d/fog_<im>.json`) exist is kept.
 
+use crate::batch::Shard;
 use crate::camera::Intrinsics;
 use crate::dataset::{bop, Condition, Dataset, SceneLayout};
 use crate::error::{Error, Result};
 use crate::image::{DepthMap, FloatMap, Image, ImageSize, RgbImage};
 use crate::io::{exr, png};
-use crate::progress::{Progress, Shard};
+use crate::progress::Progress;
 use crate::seed as noise;
 use crate::synth::aerosol::{self, AerosolParams, DensityField, Region};
 use crate::synth::scene::Draw;

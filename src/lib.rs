@@ -16,6 +16,7 @@
 
 pub mod agp;
 pub mod attention;
+pub mod batch;
 pub mod camera;
 pub mod composite;
 pub mod correlate;

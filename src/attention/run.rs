@@ -2,11 +2,12 @@
 //! of every frame, in parallel, resumable (existing outputs are kept unless forced).
 
 use super::{target, Restorer};
+use crate::batch::{run_batch, BatchReport};
 use crate::dataset::provenance::{self, Derived, Provenance};
 use crate::dataset::{Condition, Dataset, Scene};
 use crate::error::{Error, Result};
 use crate::io::{exr, png};
-use crate::progress::{run_batch, BatchReport, Progress};
+use crate::progress::Progress;
 
 /// The attention source.
 #[derive(Debug, Clone)]
@@ -29,7 +30,7 @@ pub struct DehazeConfig {
     /// Redo frames whose outputs exist.
     pub force: bool,
     /// The part of the frames to process.
-    pub shard: crate::progress::Shard,
+    pub shard: crate::batch::Shard,
     /// What the maps are recorded as made by ([`Method::provenance`] fills it in).
     pub provenance: Provenance,
 }

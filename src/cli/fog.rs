@@ -43,7 +43,7 @@ pub struct Args {
     write_optical_depth: bool,
     /// Fog only part I of N of the frames (e.g. a Slurm array).
     #[arg(long, value_name = "I/N", default_value = "0/1")]
-    shard: ra6d::progress::Shard,
+    shard: ra6d::batch::Shard,
 }
 
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {

@@ -19,7 +19,7 @@ pub struct Selection {
     /// `--shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT` in a Slurm array; outputs
     /// merge by file.
     #[arg(long, value_name = "I/N", default_value = "0/1")]
-    pub shard: ra6d::progress::Shard,
+    pub shard: ra6d::batch::Shard,
 }
 
 impl Selection {

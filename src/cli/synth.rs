@@ -74,7 +74,7 @@ pub struct Args {
     /// Render only part I of N of the frames (e.g. a Slurm array); a final run without
     /// --shard keeps every frame and completes the scene JSON files.
     #[arg(long, value_name = "I/N", default_value = "0/1")]
-    shard: ra6d::progress::Shard,
+    shard: ra6d::batch::Shard,
 }
 
 fn parse_size(s: &str) -> anyhow::Result<ImageSize> {

@@ -74,7 +74,7 @@ pub struct SynthConfig {
     pub train_scenes: TrainScenes,
     /// The part of the frames to render (the scene JSON files cover every frame whose
     /// record exists, so a last unsharded run completes them once all shards are done).
-    pub shard: crate::progress::Shard,
+    pub shard: crate::batch::Shard,
 }
 
 /// What a run did.
