@@ -288,6 +288,195 @@ pub fn from_ply(ply: &Ply, path: &std::path::Path) -> crate::Result<Cloud> {
     })
 }
 
+/// Colour source of the AGP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RgbSource {
+    /// `aerosol/restored/` (from `ra6d dehaze`).
+    Restored,
+    /// The raw aerosol RGB (the no-dehaze ablation).
+    Raw,
+}
+
+/// Options of [`agp_dataset`].
+#[derive(Debug, Clone)]
+pub struct AgpConfig {
+    /// Split.
+    pub split: String,
+    /// Objects (ids) whose frames to process; empty: all.
+    pub objects: Vec<u32>,
+    /// Points per cloud.
+    pub points: usize,
+    /// Seed (each frame's draw is seeded from it and the frame's ids).
+    pub seed: u64,
+    /// Colour source.
+    pub rgb: RgbSource,
+    /// Redo frames whose outputs exist.
+    pub force: bool,
+    /// The part of the frames to process.
+    pub shard: crate::batch::Shard,
+}
+
+fn check_size(
+    path: &std::path::Path,
+    got: crate::image::ImageSize,
+    want: crate::image::ImageSize,
+) -> crate::Result<()> {
+    if got == want {
+        Ok(())
+    } else {
+        Err(crate::Error::invalid(
+            path,
+            "size",
+            format!("{got} differs from the aerosol depth ({want})"),
+        ))
+    }
+}
+
+fn agp_frame(
+    scene: &crate::dataset::Scene,
+    im: u32,
+    cam: &crate::dataset::bop::CameraEntry,
+    cfg: &AgpConfig,
+) -> crate::Result<()> {
+    use crate::dataset::Condition;
+    use crate::io::{exr, png};
+    let k = cam
+        .intrinsics()
+        .map_err(|m| crate::Error::invalid(scene.camera_path(), format!("\"{im}\".cam_K"), m))?;
+    let dpath = scene.depth_path(Condition::Aerosol, im);
+    let depth = png::read_depth(&dpath, cam.depth_scale)?;
+    let size = depth.size();
+    let rgb_path = match cfg.rgb {
+        RgbSource::Restored => scene.restored_path(im),
+        RgbSource::Raw => scene.rgb_path(Condition::Aerosol, im),
+    };
+    if !rgb_path.exists() && cfg.rgb == RgbSource::Restored {
+        return Err(crate::Error::invalid(
+            &rgb_path,
+            "restored RGB",
+            "missing: run `ra6d dehaze` first (or pass --rgb raw)",
+        ));
+    }
+    let rgb = png::read_rgb(&rgb_path)?;
+    check_size(&rgb_path, rgb.size(), size)?;
+    let apath = scene.attention_path(im);
+    if !apath.exists() {
+        return Err(crate::Error::invalid(
+            &apath,
+            "attention",
+            "missing: run `ra6d dehaze` first",
+        ));
+    }
+    let att = exr::read_float_map(&apath)?;
+    check_size(&apath, att.size(), size)?;
+    let cd_path = scene.depth_path(Condition::Clean, im);
+    let clean = if cd_path.exists() {
+        let cd = png::read_depth(&cd_path, cam.depth_scale)?;
+        check_size(&cd_path, cd.size(), size)?;
+        let cr_path = scene.rgb_path(Condition::Clean, im);
+        let cr = png::read_rgb(&cr_path)?;
+        check_size(&cr_path, cr.size(), size)?;
+        Some((cd, cr))
+    } else {
+        None
+    };
+    let seed = crate::synth::noise::hash(cfg.seed, &[u64::from(scene.id), u64::from(im)]);
+    let (cloud, clean_cloud) = build(
+        View {
+            depth: &depth,
+            rgb: &rgb,
+        },
+        &att,
+        clean.as_ref().map(|(d, r)| View { depth: d, rgb: r }),
+        &k,
+        cfg.points,
+        seed,
+    );
+    let kk = k.to_cam_k().map(|v| format!("{v}")).join(" ");
+    let head = |kind: &str, srcs: &[&std::path::Path]| {
+        let mut c = vec![
+            format!("ra6d {kind} format {FORMAT_VERSION}"),
+            "units m, camera frame".to_string(),
+        ];
+        for s in srcs {
+            c.push(format!("source {}", s.display()));
+        }
+        c.push(format!("cam_K {kk}"));
+        c.push(format!("depth_scale {}", cam.depth_scale));
+        c
+    };
+    let write = |path: &std::path::Path, ply: &Ply| {
+        crate::io::write_atomic(path, |w| {
+            crate::io::ply::write_ply(ply, w).map_err(|e| crate::Error::io(path, e))
+        })
+    };
+    if let Some(cc) = &clean_cloud {
+        let cpath = scene.clean_cloud_path(im);
+        write(
+            &cpath,
+            &to_ply(
+                cc,
+                head(
+                    "clean cloud",
+                    &[&cd_path, &scene.rgb_path(Condition::Clean, im)],
+                ),
+            ),
+        )?;
+    }
+    write(
+        &scene.agp_path(im),
+        &to_ply(&cloud, head("agp", &[&dpath, &rgb_path, &apath])),
+    )
+}
+
+/// Writes `agp/*.ply` (and `clean/cloud/*.ply` where the clean half exists) for every
+/// selected frame of the split, in parallel; bad frames are reported, the rest go on.
+pub fn agp_dataset(
+    ds: &crate::dataset::Dataset,
+    cfg: &AgpConfig,
+    progress: &dyn crate::progress::Progress,
+) -> crate::Result<crate::batch::BatchReport> {
+    if cfg.points == 0 {
+        return Err(crate::Error::Usage("--points: expected at least 1".into()));
+    }
+    let frames = ds.frames(&cfg.split, &cfg.objects)?;
+    // each scene's AGPs record the makers of the restored images and attention maps
+    // they were built from
+    use crate::dataset::provenance::{self, Derived, Provenance};
+    for scene in provenance::scenes_of(&frames, |i| cfg.shard.keeps(i)) {
+        let mut p = Provenance::new(
+            "ra6d agp",
+            match cfg.rgb {
+                RgbSource::Restored => "restored",
+                RgbSource::Raw => "raw",
+            },
+            serde_json::json!({"points": cfg.points, "seed": cfg.seed}),
+        );
+        let mut inputs = vec![Derived::Attention];
+        if cfg.rgb == RgbSource::Restored {
+            inputs.push(Derived::Restored);
+        }
+        for d in inputs {
+            if let Some(r) = provenance::read(scene, d)? {
+                p.inputs.insert(d.name().to_string(), r);
+            }
+        }
+        provenance::claim(scene, Derived::Agp, &p, cfg.force)?;
+    }
+    Ok(crate::batch::run_batch(
+        &frames,
+        cfg.shard,
+        "frames",
+        progress,
+        |f| {
+            if f.scene.agp_path(f.im_id).exists() && !cfg.force {
+                return Ok(false);
+            }
+            agp_frame(&f.scene, f.im_id, &f.camera, cfg).map(|_| true)
+        },
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -496,193 +685,4 @@ property float attention\nproperty ushort u\nproperty ushort v\nend_header\n"
         .unwrap();
         assert_eq!(back, c);
     }
-}
-
-/// Colour source of the AGP.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RgbSource {
-    /// `aerosol/restored/` (from `ra6d dehaze`).
-    Restored,
-    /// The raw aerosol RGB (the no-dehaze ablation).
-    Raw,
-}
-
-/// Options of [`agp_dataset`].
-#[derive(Debug, Clone)]
-pub struct AgpConfig {
-    /// Split.
-    pub split: String,
-    /// Objects (ids) whose frames to process; empty: all.
-    pub objects: Vec<u32>,
-    /// Points per cloud.
-    pub points: usize,
-    /// Seed (each frame's draw is seeded from it and the frame's ids).
-    pub seed: u64,
-    /// Colour source.
-    pub rgb: RgbSource,
-    /// Redo frames whose outputs exist.
-    pub force: bool,
-    /// The part of the frames to process.
-    pub shard: crate::progress::Shard,
-}
-
-fn check_size(
-    path: &std::path::Path,
-    got: crate::image::ImageSize,
-    want: crate::image::ImageSize,
-) -> crate::Result<()> {
-    if got == want {
-        Ok(())
-    } else {
-        Err(crate::Error::invalid(
-            path,
-            "size",
-            format!("{got} differs from the aerosol depth ({want})"),
-        ))
-    }
-}
-
-fn agp_frame(
-    scene: &crate::dataset::Scene,
-    im: u32,
-    cam: &crate::dataset::bop::CameraEntry,
-    cfg: &AgpConfig,
-) -> crate::Result<()> {
-    use crate::dataset::Condition;
-    use crate::io::{exr, png};
-    let k = cam
-        .intrinsics()
-        .map_err(|m| crate::Error::invalid(scene.camera_path(), format!("\"{im}\".cam_K"), m))?;
-    let dpath = scene.depth_path(Condition::Aerosol, im);
-    let depth = png::read_depth(&dpath, cam.depth_scale)?;
-    let size = depth.size();
-    let rgb_path = match cfg.rgb {
-        RgbSource::Restored => scene.restored_path(im),
-        RgbSource::Raw => scene.rgb_path(Condition::Aerosol, im),
-    };
-    if !rgb_path.exists() && cfg.rgb == RgbSource::Restored {
-        return Err(crate::Error::invalid(
-            &rgb_path,
-            "restored RGB",
-            "missing: run `ra6d dehaze` first (or pass --rgb raw)",
-        ));
-    }
-    let rgb = png::read_rgb(&rgb_path)?;
-    check_size(&rgb_path, rgb.size(), size)?;
-    let apath = scene.attention_path(im);
-    if !apath.exists() {
-        return Err(crate::Error::invalid(
-            &apath,
-            "attention",
-            "missing: run `ra6d dehaze` first",
-        ));
-    }
-    let att = exr::read_float_map(&apath)?;
-    check_size(&apath, att.size(), size)?;
-    let cd_path = scene.depth_path(Condition::Clean, im);
-    let clean = if cd_path.exists() {
-        let cd = png::read_depth(&cd_path, cam.depth_scale)?;
-        check_size(&cd_path, cd.size(), size)?;
-        let cr_path = scene.rgb_path(Condition::Clean, im);
-        let cr = png::read_rgb(&cr_path)?;
-        check_size(&cr_path, cr.size(), size)?;
-        Some((cd, cr))
-    } else {
-        None
-    };
-    let seed = crate::synth::noise::hash(cfg.seed, &[u64::from(scene.id), u64::from(im)]);
-    let (cloud, clean_cloud) = build(
-        View {
-            depth: &depth,
-            rgb: &rgb,
-        },
-        &att,
-        clean.as_ref().map(|(d, r)| View { depth: d, rgb: r }),
-        &k,
-        cfg.points,
-        seed,
-    );
-    let kk = k.to_cam_k().map(|v| format!("{v}")).join(" ");
-    let head = |kind: &str, srcs: &[&std::path::Path]| {
-        let mut c = vec![
-            format!("ra6d {kind} format {FORMAT_VERSION}"),
-            "units m, camera frame".to_string(),
-        ];
-        for s in srcs {
-            c.push(format!("source {}", s.display()));
-        }
-        c.push(format!("cam_K {kk}"));
-        c.push(format!("depth_scale {}", cam.depth_scale));
-        c
-    };
-    let write = |path: &std::path::Path, ply: &Ply| {
-        crate::io::write_atomic(path, |w| {
-            crate::io::ply::write_ply(ply, w).map_err(|e| crate::Error::io(path, e))
-        })
-    };
-    if let Some(cc) = &clean_cloud {
-        let cpath = scene.clean_cloud_path(im);
-        write(
-            &cpath,
-            &to_ply(
-                cc,
-                head(
-                    "clean cloud",
-                    &[&cd_path, &scene.rgb_path(Condition::Clean, im)],
-                ),
-            ),
-        )?;
-    }
-    write(
-        &scene.agp_path(im),
-        &to_ply(&cloud, head("agp", &[&dpath, &rgb_path, &apath])),
-    )
-}
-
-/// Writes `agp/*.ply` (and `clean/cloud/*.ply` where the clean half exists) for every
-/// selected frame of the split, in parallel; bad frames are reported, the rest go on.
-pub fn agp_dataset(
-    ds: &crate::dataset::Dataset,
-    cfg: &AgpConfig,
-    progress: &dyn crate::progress::Progress,
-) -> crate::Result<crate::progress::BatchReport> {
-    if cfg.points == 0 {
-        return Err(crate::Error::Usage("--points: expected at least 1".into()));
-    }
-    let frames = ds.frames(&cfg.split, &cfg.objects)?;
-    // each scene's AGPs record the makers of the restored images and attention maps
-    // they were built from
-    use crate::dataset::provenance::{self, Derived, Provenance};
-    for scene in provenance::scenes_of(&frames, |i| cfg.shard.keeps(i)) {
-        let mut p = Provenance::new(
-            "ra6d agp",
-            match cfg.rgb {
-                RgbSource::Restored => "restored",
-                RgbSource::Raw => "raw",
-            },
-            serde_json::json!({"points": cfg.points, "seed": cfg.seed}),
-        );
-        let mut inputs = vec![Derived::Attention];
-        if cfg.rgb == RgbSource::Restored {
-            inputs.push(Derived::Restored);
-        }
-        for d in inputs {
-            if let Some(r) = provenance::read(scene, d)? {
-                p.inputs.insert(d.name().to_string(), r);
-            }
-        }
-        provenance::claim(scene, Derived::Agp, &p, cfg.force)?;
-    }
-    Ok(crate::progress::run_batch(
-        &frames,
-        cfg.shard,
-        "frames",
-        progress,
-        |f| {
-            if f.scene.agp_path(f.im_id).exists() && !cfg.force {
-                return Ok(false);
-            }
-            agp_frame(&f.scene, f.im_id, &f.camera, cfg).map(|_| true)
-        },
-    ))
 }

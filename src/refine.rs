@@ -455,101 +455,6 @@ pub fn refine(
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::image::{Image, ImageSize};
-
-    /// A 60 mm cube at 600 mm, rotated so that three faces show, on a plane at 700 mm.
-    fn scene() -> (Mesh, Pose, DepthMap, Intrinsics) {
-        let mesh = crate::synth::meshes::box_mesh([60.0, 60.0, 60.0], [200, 200, 200]);
-        let gt = Pose::new(
-            *Rotation3::from_euler_angles(0.5, 0.6, 0.2).matrix(),
-            Vector3::new(10.0, -5.0, 600.0),
-        );
-        let size = ImageSize::new(160, 120);
-        let k = Intrinsics::new(200.0, 200.0, 80.0, 60.0);
-        let inst = crate::synth::render::Instance {
-            mesh: &mesh,
-            materials: &[],
-            default_material: crate::synth::meshes::MaterialKind::Matte,
-            pose: gt,
-            id: 1,
-        };
-        let g = crate::synth::render::rasterize(&[inst], &k, size);
-        let raw: Vec<u16> = g
-            .depth
-            .iter()
-            .map(|z| if *z > 0.0 { z.round() as u16 } else { 700 })
-            .collect();
-        (
-            mesh,
-            gt,
-            DepthMap::new(Image::from_vec(size, raw).unwrap(), 1.0),
-            k,
-        )
-    }
-
-    #[test]
-    fn recovers_an_offset_pose_and_keeps_a_right_one() {
-        let (mesh, gt, depth, k) = scene();
-        let model = RefineModel::new(&mesh, mesh.diameter(), 1500, 1).unwrap();
-        let f = RefineFrame {
-            depth: &depth,
-            k: &k,
-            reliability: None,
-        };
-        let off = Pose::new(
-            *Rotation3::from_euler_angles(0.08, -0.05, 0.06).matrix() * gt.r,
-            gt.t + Vector3::new(6.0, -4.0, 8.0),
-        );
-        let r = refine(&model, &off, &f, &RefineConfig::default());
-        assert!(r.accepted);
-        // depth is rounded to 1 mm: the pose comes back to well under that
-        let err = crate::metrics::add(&r.pose, &gt, &mesh.vertices);
-        let err0 = crate::metrics::add(&off, &gt, &mesh.vertices);
-        assert!(err < 1.0, "ADD {err0:.2} mm → {err:.3} mm");
-        assert!(r.after.inliers > r.before.inliers);
-        // the right pose stays right (refined or kept)
-        let r = refine(&model, &gt, &f, &RefineConfig::default());
-        let err = crate::metrics::add(&r.pose, &gt, &mesh.vertices);
-        assert!(err < 1.0, "ADD from the GT pose: {err:.3} mm");
-    }
-
-    #[test]
-    fn reliability_zero_everywhere_changes_nothing() {
-        let (mesh, gt, depth, k) = scene();
-        let model = RefineModel::new(&mesh, mesh.diameter(), 800, 1).unwrap();
-        let zero = FloatMap::new(depth.size());
-        let f = RefineFrame {
-            depth: &depth,
-            k: &k,
-            reliability: Some(&zero),
-        };
-        let off = Pose::new(gt.r, gt.t + Vector3::new(5.0, 0.0, 0.0));
-        let r = refine(&model, &off, &f, &RefineConfig::default());
-        assert_eq!(r.pose, off);
-        assert!(!r.accepted);
-    }
-
-    #[test]
-    fn surface_samples_lie_on_the_mesh_with_outward_normals() {
-        let mesh = crate::synth::meshes::box_mesh([40.0, 20.0, 10.0], [1, 2, 3]);
-        let m = RefineModel::new(&mesh, mesh.diameter(), 500, 3).unwrap();
-        assert_eq!(m.points.len(), 500);
-        let c = mesh.aabb().unwrap().center();
-        for (p, n) in m.points.iter().zip(&m.normals) {
-            let d = p - c;
-            // on a face of the box: one coordinate at its half-extent
-            let on = (d.x.abs() - 20.0).abs() < 1e-9
-                || (d.y.abs() - 10.0).abs() < 1e-9
-                || (d.z.abs() - 5.0).abs() < 1e-9;
-            assert!(on, "{p}");
-            assert!((n.norm() - 1.0).abs() < 1e-12 && n.dot(&d) > 0.0);
-        }
-    }
-}
-
 /// What [`refine_estimates`] did.
 #[derive(Debug, Clone)]
 pub struct RefineReport {
@@ -708,4 +613,99 @@ pub fn refine_estimates(
         no_frame,
         ms_per_object: if n_ms == 0 { 0.0 } else { ms / n_ms as f64 },
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::image::{Image, ImageSize};
+
+    /// A 60 mm cube at 600 mm, rotated so that three faces show, on a plane at 700 mm.
+    fn scene() -> (Mesh, Pose, DepthMap, Intrinsics) {
+        let mesh = crate::synth::meshes::box_mesh([60.0, 60.0, 60.0], [200, 200, 200]);
+        let gt = Pose::new(
+            *Rotation3::from_euler_angles(0.5, 0.6, 0.2).matrix(),
+            Vector3::new(10.0, -5.0, 600.0),
+        );
+        let size = ImageSize::new(160, 120);
+        let k = Intrinsics::new(200.0, 200.0, 80.0, 60.0);
+        let inst = crate::synth::render::Instance {
+            mesh: &mesh,
+            materials: &[],
+            default_material: crate::synth::meshes::MaterialKind::Matte,
+            pose: gt,
+            id: 1,
+        };
+        let g = crate::synth::render::rasterize(&[inst], &k, size);
+        let raw: Vec<u16> = g
+            .depth
+            .iter()
+            .map(|z| if *z > 0.0 { z.round() as u16 } else { 700 })
+            .collect();
+        (
+            mesh,
+            gt,
+            DepthMap::new(Image::from_vec(size, raw).unwrap(), 1.0),
+            k,
+        )
+    }
+
+    #[test]
+    fn recovers_an_offset_pose_and_keeps_a_right_one() {
+        let (mesh, gt, depth, k) = scene();
+        let model = RefineModel::new(&mesh, mesh.diameter(), 1500, 1).unwrap();
+        let f = RefineFrame {
+            depth: &depth,
+            k: &k,
+            reliability: None,
+        };
+        let off = Pose::new(
+            *Rotation3::from_euler_angles(0.08, -0.05, 0.06).matrix() * gt.r,
+            gt.t + Vector3::new(6.0, -4.0, 8.0),
+        );
+        let r = refine(&model, &off, &f, &RefineConfig::default());
+        assert!(r.accepted);
+        // depth is rounded to 1 mm: the pose comes back to well under that
+        let err = crate::metrics::add(&r.pose, &gt, &mesh.vertices);
+        let err0 = crate::metrics::add(&off, &gt, &mesh.vertices);
+        assert!(err < 1.0, "ADD {err0:.2} mm → {err:.3} mm");
+        assert!(r.after.inliers > r.before.inliers);
+        // the right pose stays right (refined or kept)
+        let r = refine(&model, &gt, &f, &RefineConfig::default());
+        let err = crate::metrics::add(&r.pose, &gt, &mesh.vertices);
+        assert!(err < 1.0, "ADD from the GT pose: {err:.3} mm");
+    }
+
+    #[test]
+    fn reliability_zero_everywhere_changes_nothing() {
+        let (mesh, gt, depth, k) = scene();
+        let model = RefineModel::new(&mesh, mesh.diameter(), 800, 1).unwrap();
+        let zero = FloatMap::new(depth.size());
+        let f = RefineFrame {
+            depth: &depth,
+            k: &k,
+            reliability: Some(&zero),
+        };
+        let off = Pose::new(gt.r, gt.t + Vector3::new(5.0, 0.0, 0.0));
+        let r = refine(&model, &off, &f, &RefineConfig::default());
+        assert_eq!(r.pose, off);
+        assert!(!r.accepted);
+    }
+
+    #[test]
+    fn surface_samples_lie_on_the_mesh_with_outward_normals() {
+        let mesh = crate::synth::meshes::box_mesh([40.0, 20.0, 10.0], [1, 2, 3]);
+        let m = RefineModel::new(&mesh, mesh.diameter(), 500, 3).unwrap();
+        assert_eq!(m.points.len(), 500);
+        let c = mesh.aabb().unwrap().center();
+        for (p, n) in m.points.iter().zip(&m.normals) {
+            let d = p - c;
+            // on a face of the box: one coordinate at its half-extent
+            let on = (d.x.abs() - 20.0).abs() < 1e-9
+                || (d.y.abs() - 10.0).abs() < 1e-9
+                || (d.z.abs() - 5.0).abs() < 1e-9;
+            assert!(on, "{p}");
+            assert!((n.norm() - 1.0).abs() < 1e-12 && n.dot(&d) > 0.0);
+        }
+    }
 }

@@ -344,178 +344,6 @@ pub fn summarize(
     (out, mean)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use nalgebra::{Matrix3, Point3, Vector3};
-
-    fn object() -> BTreeMap<u32, ObjectModel> {
-        let pts = vec![Point3::origin(), Point3::new(100.0, 0.0, 0.0)];
-        let mut m = BTreeMap::new();
-        m.insert(
-            6,
-            ObjectModel {
-                obj_id: 6,
-                name: "cat".into(),
-                diameter: 100.0,
-                metric: Metric::Add,
-                points: ModelPoints::new(pts),
-            },
-        );
-        m
-    }
-
-    fn shifted(x: f64) -> Pose {
-        Pose::new(Matrix3::identity(), Vector3::new(x, 0.0, 500.0))
-    }
-
-    fn est(im: u32, score: f64, x: f64) -> Estimate {
-        Estimate {
-            scene_id: 1,
-            im_id: im,
-            obj_id: 6,
-            score,
-            pose: shifted(x),
-            time: -1.0,
-        }
-    }
-
-    #[test]
-    fn highest_score_wins_and_missing_counts_wrong() {
-        let objs = object();
-        let gts: Vec<GtInstance> = (0..3)
-            .map(|im| GtInstance {
-                scene_id: 1,
-                im_id: im,
-                obj_id: 6,
-                gt_index: 0,
-                pose: shifted(0.0),
-                visib_fract: None,
-            })
-            .collect();
-        // image 0: best-scoring estimate is 5 mm off (correct), a worse-scoring one is exact
-        // image 1: only estimate is 20 mm off (wrong at 10 mm); image 2: none.
-        let ests = vec![est(0, 0.2, 0.0), est(0, 0.9, 5.0), est(1, 0.5, 20.0)];
-        let rows = evaluate(
-            &objs,
-            &gts,
-            &ests,
-            &EvalConfig::default(),
-            &crate::progress::NoProgress,
-        );
-        assert_eq!(rows.len(), 3);
-        assert_eq!(rows[0].error_mm, Some(5.0));
-        assert_eq!(rows[0].score, Some(0.9));
-        assert!(rows[0].correct);
-        assert!(!rows[1].correct);
-        assert_eq!(rows[2].error_mm, None);
-        assert!(!rows[2].correct);
-        let (s, mean) = summarize(&objs, &[6], &rows);
-        assert_eq!((s[0].n, s[0].correct, s[0].missing), (3, 1, 1));
-        assert!((mean - 1.0 / 3.0).abs() < 1e-12);
-    }
-
-    fn inst(im: u32, k: usize, visib: Option<f64>) -> GtInstance {
-        GtInstance {
-            scene_id: 1,
-            im_id: im,
-            obj_id: 6,
-            gt_index: k,
-            pose: shifted(300.0 * k as f64),
-            visib_fract: visib,
-        }
-    }
-
-    #[test]
-    fn targets_by_visible_fraction_and_by_bop_targets_file() {
-        let gts = vec![
-            inst(0, 0, Some(0.05)),
-            inst(0, 1, Some(0.1)),
-            inst(1, 0, None),
-            inst(2, 0, Some(0.6)),
-            inst(2, 1, Some(0.9)),
-        ];
-        let dir = tempfile::tempdir().unwrap();
-        let t = select_targets(dir.path(), "test", gts.clone(), 0.1).unwrap();
-        let keys = |v: &[GtInstance]| -> Vec<(u32, usize)> {
-            v.iter().map(|g| (g.im_id, g.gt_index)).collect()
-        };
-        // 0.1 itself is kept (>=), no visible fraction is kept
-        assert_eq!(keys(&t.scored), [(0, 1), (1, 0), (2, 0), (2, 1)]);
-        assert_eq!(keys(&t.ignored), [(0, 0)]);
-        assert_eq!(t.rule, "visib_fract >= 0.1");
-        // an estimate of the left-out instance is neither scored nor "unmatched"
-        let objs = object();
-        let req = EvalRequest {
-            split: "test".into(),
-            objects: vec![6],
-            symmetric: Vec::new(),
-            model_points: None,
-            seed: 0,
-            config: EvalConfig::default(),
-        };
-        let only_low = select_targets(dir.path(), "test", vec![gts[0].clone()], 0.5).unwrap();
-        let fs = score(
-            &objs,
-            &only_low,
-            &[est(0, 1.0, 0.0)],
-            &req,
-            "p.csv",
-            None,
-            &crate::progress::NoProgress,
-        );
-        assert_eq!((fs.rows.len(), fs.unmatched), (0, 0));
-        assert_eq!(fs.summary.ignored_instances, 1);
-        // BOP's file: image 2 scores its one most visible instance, image 0 none
-        std::fs::write(
-            dir.path().join(TEST_TARGETS_FILE),
-            r#"[{"im_id": 2, "inst_count": 1, "obj_id": 6, "scene_id": 1},
-                {"im_id": 1, "inst_count": 1, "obj_id": 6, "scene_id": 1}]"#,
-        )
-        .unwrap();
-        let t = select_targets(dir.path(), "test", gts.clone(), 0.1).unwrap();
-        assert_eq!(keys(&t.scored), [(1, 0), (2, 1)]);
-        assert_eq!(t.ignored.len(), 3);
-        assert_eq!(t.rule, TEST_TARGETS_FILE);
-        // a split that is not a test split does not read it
-        let t = select_targets(dir.path(), "val", gts, 0.1).unwrap();
-        assert_eq!(t.scored.len(), 4);
-    }
-
-    #[test]
-    fn two_instances_take_their_best_estimates() {
-        let objs = object();
-        let gts = vec![
-            GtInstance {
-                scene_id: 1,
-                im_id: 0,
-                obj_id: 6,
-                gt_index: 0,
-                pose: shifted(0.0),
-                visib_fract: None,
-            },
-            GtInstance {
-                scene_id: 1,
-                im_id: 0,
-                obj_id: 6,
-                gt_index: 1,
-                pose: shifted(300.0),
-                visib_fract: None,
-            },
-        ];
-        let ests = vec![est(0, 0.9, 302.0), est(0, 0.8, 1.0)];
-        let rows = evaluate(
-            &objs,
-            &gts,
-            &ests,
-            &EvalConfig::default(),
-            &crate::progress::NoProgress,
-        );
-        assert_eq!(rows[0].error_mm, Some(1.0));
-        assert_eq!(rows[1].error_mm, Some(2.0));
-    }
-}
-
 /// What to score: the inputs of `ra6d eval`.
 #[derive(Debug, Clone)]
 pub struct EvalRequest {
@@ -771,5 +599,177 @@ pub fn score(
             metadata,
         },
         unmatched,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix3, Point3, Vector3};
+
+    fn object() -> BTreeMap<u32, ObjectModel> {
+        let pts = vec![Point3::origin(), Point3::new(100.0, 0.0, 0.0)];
+        let mut m = BTreeMap::new();
+        m.insert(
+            6,
+            ObjectModel {
+                obj_id: 6,
+                name: "cat".into(),
+                diameter: 100.0,
+                metric: Metric::Add,
+                points: ModelPoints::new(pts),
+            },
+        );
+        m
+    }
+
+    fn shifted(x: f64) -> Pose {
+        Pose::new(Matrix3::identity(), Vector3::new(x, 0.0, 500.0))
+    }
+
+    fn est(im: u32, score: f64, x: f64) -> Estimate {
+        Estimate {
+            scene_id: 1,
+            im_id: im,
+            obj_id: 6,
+            score,
+            pose: shifted(x),
+            time: -1.0,
+        }
+    }
+
+    #[test]
+    fn highest_score_wins_and_missing_counts_wrong() {
+        let objs = object();
+        let gts: Vec<GtInstance> = (0..3)
+            .map(|im| GtInstance {
+                scene_id: 1,
+                im_id: im,
+                obj_id: 6,
+                gt_index: 0,
+                pose: shifted(0.0),
+                visib_fract: None,
+            })
+            .collect();
+        // image 0: best-scoring estimate is 5 mm off (correct), a worse-scoring one is exact
+        // image 1: only estimate is 20 mm off (wrong at 10 mm); image 2: none.
+        let ests = vec![est(0, 0.2, 0.0), est(0, 0.9, 5.0), est(1, 0.5, 20.0)];
+        let rows = evaluate(
+            &objs,
+            &gts,
+            &ests,
+            &EvalConfig::default(),
+            &crate::progress::NoProgress,
+        );
+        assert_eq!(rows.len(), 3);
+        assert_eq!(rows[0].error_mm, Some(5.0));
+        assert_eq!(rows[0].score, Some(0.9));
+        assert!(rows[0].correct);
+        assert!(!rows[1].correct);
+        assert_eq!(rows[2].error_mm, None);
+        assert!(!rows[2].correct);
+        let (s, mean) = summarize(&objs, &[6], &rows);
+        assert_eq!((s[0].n, s[0].correct, s[0].missing), (3, 1, 1));
+        assert!((mean - 1.0 / 3.0).abs() < 1e-12);
+    }
+
+    fn inst(im: u32, k: usize, visib: Option<f64>) -> GtInstance {
+        GtInstance {
+            scene_id: 1,
+            im_id: im,
+            obj_id: 6,
+            gt_index: k,
+            pose: shifted(300.0 * k as f64),
+            visib_fract: visib,
+        }
+    }
+
+    #[test]
+    fn targets_by_visible_fraction_and_by_bop_targets_file() {
+        let gts = vec![
+            inst(0, 0, Some(0.05)),
+            inst(0, 1, Some(0.1)),
+            inst(1, 0, None),
+            inst(2, 0, Some(0.6)),
+            inst(2, 1, Some(0.9)),
+        ];
+        let dir = tempfile::tempdir().unwrap();
+        let t = select_targets(dir.path(), "test", gts.clone(), 0.1).unwrap();
+        let keys = |v: &[GtInstance]| -> Vec<(u32, usize)> {
+            v.iter().map(|g| (g.im_id, g.gt_index)).collect()
+        };
+        // 0.1 itself is kept (>=), no visible fraction is kept
+        assert_eq!(keys(&t.scored), [(0, 1), (1, 0), (2, 0), (2, 1)]);
+        assert_eq!(keys(&t.ignored), [(0, 0)]);
+        assert_eq!(t.rule, "visib_fract >= 0.1");
+        // an estimate of the left-out instance is neither scored nor "unmatched"
+        let objs = object();
+        let req = EvalRequest {
+            split: "test".into(),
+            objects: vec![6],
+            symmetric: Vec::new(),
+            model_points: None,
+            seed: 0,
+            config: EvalConfig::default(),
+        };
+        let only_low = select_targets(dir.path(), "test", vec![gts[0].clone()], 0.5).unwrap();
+        let fs = score(
+            &objs,
+            &only_low,
+            &[est(0, 1.0, 0.0)],
+            &req,
+            "p.csv",
+            None,
+            &crate::progress::NoProgress,
+        );
+        assert_eq!((fs.rows.len(), fs.unmatched), (0, 0));
+        assert_eq!(fs.summary.ignored_instances, 1);
+        // BOP's file: image 2 scores its one most visible instance, image 0 none
+        std::fs::write(
+            dir.path().join(TEST_TARGETS_FILE),
+            r#"[{"im_id": 2, "inst_count": 1, "obj_id": 6, "scene_id": 1},
+                {"im_id": 1, "inst_count": 1, "obj_id": 6, "scene_id": 1}]"#,
+        )
+        .unwrap();
+        let t = select_targets(dir.path(), "test", gts.clone(), 0.1).unwrap();
+        assert_eq!(keys(&t.scored), [(1, 0), (2, 1)]);
+        assert_eq!(t.ignored.len(), 3);
+        assert_eq!(t.rule, TEST_TARGETS_FILE);
+        // a split that is not a test split does not read it
+        let t = select_targets(dir.path(), "val", gts, 0.1).unwrap();
+        assert_eq!(t.scored.len(), 4);
+    }
+
+    #[test]
+    fn two_instances_take_their_best_estimates() {
+        let objs = object();
+        let gts = vec![
+            GtInstance {
+                scene_id: 1,
+                im_id: 0,
+                obj_id: 6,
+                gt_index: 0,
+                pose: shifted(0.0),
+                visib_fract: None,
+            },
+            GtInstance {
+                scene_id: 1,
+                im_id: 0,
+                obj_id: 6,
+                gt_index: 1,
+                pose: shifted(300.0),
+                visib_fract: None,
+            },
+        ];
+        let ests = vec![est(0, 0.9, 302.0), est(0, 0.8, 1.0)];
+        let rows = evaluate(
+            &objs,
+            &gts,
+            &ests,
+            &EvalConfig::default(),
+            &crate::progress::NoProgress,
+        );
+        assert_eq!(rows[0].error_mm, Some(1.0));
+        assert_eq!(rows[1].error_mm, Some(2.0));
     }
 }
