@@ -343,7 +343,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         rep.frames,
         rep.empty,
         rep.frames as f64 / rep.wall_s.max(1e-9),
-        t.read, t.dehaze, t.localise, t.agp, t.network, t.voting, t.fit, t.total
+        t.read_ms, t.dehaze_ms, t.localise_ms, t.agp_ms, t.network_ms, t.voting_ms, t.fit_ms, t.total_ms
     ));
     println!("{}", out.display());
     Ok(Status::Ok)

@@ -19,48 +19,56 @@ use std::time::Instant;
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct StageTimes {
     /// Reading the frame (PNG decoding).
-    pub read: f64,
+    #[serde(rename = "read")]
+    pub read_ms: f64,
     /// Dehazing (restored RGB + attention).
-    pub dehaze: f64,
+    #[serde(rename = "dehaze")]
+    pub dehaze_ms: f64,
     /// The first stage (two-stage models): the localiser's point draw, network and
     /// centre voting on the whole frame.
-    pub localise: f64,
+    #[serde(rename = "localise")]
+    pub localise_ms: f64,
     /// Point draw, normals, features and index pyramids.
-    pub agp: f64,
+    #[serde(rename = "agp")]
+    pub agp_ms: f64,
     /// Network forward.
-    pub network: f64,
+    #[serde(rename = "network")]
+    pub network_ms: f64,
     /// MeanShift voting.
-    pub voting: f64,
+    #[serde(rename = "voting")]
+    pub voting_ms: f64,
     /// Kabsch fits.
-    pub fit: f64,
+    #[serde(rename = "fit")]
+    pub fit_ms: f64,
     /// Whole frame.
-    pub total: f64,
+    #[serde(rename = "total")]
+    pub total_ms: f64,
 }
 
 impl StageTimes {
     /// Adds another frame's times.
     pub fn add(&mut self, o: &StageTimes) {
-        self.read += o.read;
-        self.dehaze += o.dehaze;
-        self.localise += o.localise;
-        self.agp += o.agp;
-        self.network += o.network;
-        self.voting += o.voting;
-        self.fit += o.fit;
-        self.total += o.total;
+        self.read_ms += o.read_ms;
+        self.dehaze_ms += o.dehaze_ms;
+        self.localise_ms += o.localise_ms;
+        self.agp_ms += o.agp_ms;
+        self.network_ms += o.network_ms;
+        self.voting_ms += o.voting_ms;
+        self.fit_ms += o.fit_ms;
+        self.total_ms += o.total_ms;
     }
 
     /// Divides every stage by `n`.
     pub fn scaled(&self, n: f64) -> StageTimes {
         StageTimes {
-            read: self.read / n,
-            dehaze: self.dehaze / n,
-            localise: self.localise / n,
-            agp: self.agp / n,
-            network: self.network / n,
-            voting: self.voting / n,
-            fit: self.fit / n,
-            total: self.total / n,
+            read_ms: self.read_ms / n,
+            dehaze_ms: self.dehaze_ms / n,
+            localise_ms: self.localise_ms / n,
+            agp_ms: self.agp_ms / n,
+            network_ms: self.network_ms / n,
+            voting_ms: self.voting_ms / n,
+            fit_ms: self.fit_ms / n,
+            total_ms: self.total_ms / n,
         }
     }
 }
@@ -248,7 +256,7 @@ impl Predictor {
             if let Some(dh) = &self.dehaze {
                 let td = Instant::now();
                 let d = dh.run(&v.image);
-                t.dehaze += td.elapsed().as_secs_f64() * 1e3;
+                t.dehaze_ms += td.elapsed().as_secs_f64() * 1e3;
                 if !self.info.train.variant.no_dehaze {
                     v.image = d.restored;
                 }
@@ -273,7 +281,7 @@ impl Predictor {
         })?;
         let t0 = Instant::now();
         let raw = self.read(f)?;
-        t.read = t0.elapsed().as_secs_f64() * 1e3;
+        t.read_ms = t0.elapsed().as_secs_f64() * 1e3;
         let mut rng = data::rng_for(seed, u64::from(f.scene.id), u64::from(f.im_id));
         let dets = match &self.localiser {
             None => {
@@ -284,20 +292,20 @@ impl Predictor {
                 // first stage: the localiser on the whole frame
                 let tl = Instant::now();
                 let lview = loc.view(&raw, &mut t)?;
-                let td = t.dehaze;
+                let td = t.dehaze_ms;
                 let mut lt = StageTimes::default();
                 let found = if self.oracle_centres {
                     self.gt_centres(f)?
                 } else {
                     loc.predict_whole(&lview, &k, &mut rng, &mut lt)
                 };
-                t.localise = tl.elapsed().as_secs_f64() * 1e3 - td;
+                t.localise_ms = tl.elapsed().as_secs_f64() * 1e3 - td;
                 // second stage: a metric crop around each localised object
                 let view = self.view(&raw, &mut t)?;
                 self.predict_crops(&view, &k, &found, &mut rng, &mut t)
             }
         };
-        t.total = t_all.elapsed().as_secs_f64() * 1e3;
+        t.total_ms = t_all.elapsed().as_secs_f64() * 1e3;
         Ok((dets, t))
     }
 
@@ -362,7 +370,7 @@ impl Predictor {
             self.info.in_dim == 10,
             [0.0; 3],
         );
-        t.agp += ta.elapsed().as_secs_f64() * 1e3;
+        t.agp_ms += ta.elapsed().as_secs_f64() * 1e3;
         let tn = Instant::now();
         let input = data::batch(&[&sample], &self.dev);
         let out = self.net.forward(&input);
@@ -370,7 +378,7 @@ impl Predictor {
         let seg = to_vec(out.seg);
         let kp = to_vec(out.kp);
         let ctr = to_vec(out.ctr);
-        t.network += tn.elapsed().as_secs_f64() * 1e3;
+        t.network_ms += tn.elapsed().as_secs_f64() * 1e3;
         let classes = self.objects.ids.len() + 1;
         let label = argmax_rows(&seg, classes);
         let (mut dets, voting, fit) = vote(
@@ -385,8 +393,8 @@ impl Predictor {
             None,
             [0.0; 3],
         );
-        t.voting += voting;
-        t.fit += fit;
+        t.voting_ms += voting;
+        t.fit_ms += fit;
         if let Some((ps, pc)) = pixels {
             // the dense heads' centres replace the points' (a localiser)
             let tv = Instant::now();
@@ -414,7 +422,7 @@ impl Predictor {
                 out.push(d);
             }
             dets = out;
-            t.voting += tv.elapsed().as_secs_f64() * 1e3;
+            t.voting_ms += tv.elapsed().as_secs_f64() * 1e3;
         }
         dets
     }
@@ -462,7 +470,7 @@ impl Predictor {
             );
             samples.push((cls, d.score, s));
         }
-        t.agp += ta.elapsed().as_secs_f64() * 1e3;
+        t.agp_ms += ta.elapsed().as_secs_f64() * 1e3;
         if samples.is_empty() {
             return Vec::new();
         }
@@ -473,7 +481,7 @@ impl Predictor {
         let kp = to_vec(out.kp);
         let ctr = to_vec(out.ctr);
         let coord = out.coord.filter(|_| self.fit_coords).map(to_vec);
-        t.network += tn.elapsed().as_secs_f64() * 1e3;
+        t.network_ms += tn.elapsed().as_secs_f64() * 1e3;
         let classes = self.objects.ids.len() + 1;
         let n = cfg.points;
         let n_kp = self.objects.keypoints.first().map_or(0, Vec::len);
@@ -492,8 +500,8 @@ impl Predictor {
                 Some(*cls),
                 s.origin,
             );
-            t.voting += voting;
-            t.fit += fit;
+            t.voting_ms += voting;
+            t.fit_ms += fit;
             dets.extend(found.into_iter().map(|mut d| {
                 // the crop's inlier share, times the localiser's
                 d.score *= loc_score.max(1e-6).sqrt();
@@ -911,7 +919,7 @@ pub fn infer_frames(
                 obj_id: d.obj_id,
                 score: d.score,
                 pose: d.pose,
-                time: t.total / 1000.0,
+                time: t.total_ms / 1000.0,
             });
         }
     }
