@@ -4,7 +4,7 @@ use super::{Status, Ui};
 use anyhow::Context;
 use ra6d::dataset::results::{self, RotationCheck};
 use ra6d::dataset::Dataset;
-use ra6d::metrics::eval::{self, ErrorRow, EvalConfig, EvalRequest, EvalSummary, FileScore};
+use ra6d::metrics::eval::{self, EvalConfig, EvalRequest, EvalSummary, FileScore};
 use ra6d::report::{Align, Cell, Table, TableFormat};
 use std::path::{Path, PathBuf};
 
@@ -230,7 +230,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         let mut w = csv::Writer::from_writer(Vec::new());
         for s in &scores {
             for r in &s.rows {
-                w.serialize(ErrorRow::new(r, &s.summary.predictions))?;
+                w.serialize(r)?;
             }
         }
         let bytes = w.into_inner().context("writing the errors CSV")?;

@@ -66,22 +66,22 @@ impl Default for EvalConfig {
     }
 }
 
-/// The score of one GT instance. Errors are `None` when no estimate matched it.
-#[derive(Debug, Clone, PartialEq)]
+/// The score of one GT instance, and one row of `eval --errors` CSV (the columns in
+/// this order; the first nine are fixed by the interface). Errors are `None` (an empty
+/// cell) when no estimate matched it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct InstanceResult {
-    /// The instance.
+    /// Scene id.
     pub scene_id: u32,
     /// Image id.
     pub im_id: u32,
     /// Object id.
     pub obj_id: u32,
-    /// Index in the image's GT list.
-    pub gt_index: usize,
     /// ADD (mm), when computed.
     pub add_mm: Option<f64>,
     /// ADD-S (mm), when computed.
     pub adds_mm: Option<f64>,
-    /// The object's metric.
+    /// The object's metric: `add` or `adds`.
     pub metric: Metric,
     /// The metric's error (mm); `None` without an estimate.
     pub error_mm: Option<f64>,
@@ -89,57 +89,14 @@ pub struct InstanceResult {
     pub threshold_mm: f64,
     /// Error below the threshold.
     pub correct: bool,
-    /// Score of the matched estimate.
-    pub score: Option<f64>,
-}
-
-/// One row of `--errors` CSV: the first nine columns are fixed by the interface.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct ErrorRow {
-    /// Scene id.
-    pub scene_id: u32,
-    /// Image id.
-    pub im_id: u32,
-    /// Object id.
-    pub obj_id: u32,
-    /// ADD (mm), empty without an estimate.
-    pub add_mm: Option<f64>,
-    /// ADD-S (mm), empty without an estimate.
-    pub adds_mm: Option<f64>,
-    /// `add` or `adds`.
-    pub metric: Metric,
-    /// The metric's error (mm), empty without an estimate.
-    pub error_mm: Option<f64>,
-    /// `threshold × diameter` (mm).
-    pub threshold_mm: f64,
-    /// Whether the instance counts as correct.
-    pub correct: bool,
     /// Index of the instance in the image's GT list.
     pub gt_index: usize,
-    /// Score of the matched estimate, empty without one.
+    /// Score of the matched estimate.
     pub score: Option<f64>,
-    /// The predictions file.
+    /// The predictions file it was scored from ([`score`] sets it; empty from
+    /// [`evaluate`]).
+    #[serde(default)]
     pub predictions: String,
-}
-
-impl ErrorRow {
-    /// The row of `r` for predictions file `predictions`.
-    pub fn new(r: &InstanceResult, predictions: &str) -> Self {
-        ErrorRow {
-            scene_id: r.scene_id,
-            im_id: r.im_id,
-            obj_id: r.obj_id,
-            add_mm: r.add_mm,
-            adds_mm: r.adds_mm,
-            metric: r.metric,
-            error_mm: r.error_mm,
-            threshold_mm: r.threshold_mm,
-            correct: r.correct,
-            gt_index: r.gt_index,
-            score: r.score,
-            predictions: predictions.to_string(),
-        }
-    }
 }
 
 /// Per-object summary in the eval JSON.
@@ -298,6 +255,7 @@ fn score_group(
                 threshold_mm,
                 correct: error_mm.is_some_and(|e| e < threshold_mm),
                 score,
+                predictions: String::new(),
             }
         })
         .collect()
@@ -567,7 +525,10 @@ pub fn score(
     progress: &dyn Progress,
 ) -> FileScore {
     let gts = &targets.scored;
-    let rows = evaluate(objects, gts, estimates, &req.config, progress);
+    let mut rows = evaluate(objects, gts, estimates, &req.config, progress);
+    for r in &mut rows {
+        r.predictions = predictions.to_string();
+    }
     let present: Vec<u32> = req
         .objects
         .iter()

@@ -78,7 +78,7 @@ fn mean_add(root: &Path, csv: &str) -> f64 {
     .expect_code(0);
     let mut r = csv::Reader::from_path(&errs).unwrap();
     let v: Vec<f64> = r
-        .deserialize::<ra6d::metrics::eval::ErrorRow>()
+        .deserialize::<ra6d::metrics::eval::InstanceResult>()
         .map(|x| x.unwrap().error_mm.unwrap())
         .collect();
     v.iter().sum::<f64>() / v.len() as f64
