@@ -437,7 +437,7 @@ pub fn agp_dataset(
     progress: &dyn crate::progress::Progress,
 ) -> crate::Result<crate::batch::BatchReport> {
     if cfg.points == 0 {
-        return Err(crate::Error::Usage("--points: expected at least 1".into()));
+        return Err(crate::Error::setting("points", "expected at least 1"));
     }
     let frames = ds.frames(&cfg.split, &cfg.objects)?;
     // each scene's AGPs record the makers of the restored images and attention maps

@@ -200,7 +200,7 @@ type FrameOut = (u32, SceneOut, usize, f64, bool);
 /// Writes the composites. The output must not exist yet or be a previous run's output.
 pub fn run(cfg: &CompositeConfig, progress: &dyn Progress) -> Result<CompositeReport> {
     if cfg.copies == 0 {
-        return Err(Error::Usage("--copies must be at least 1".into()));
+        return Err(Error::setting("copies", "expected at least 1"));
     }
     let ds = Dataset::open(&cfg.dataset)?;
     let bg_ds = Dataset::open(&cfg.backgrounds)?;

@@ -311,10 +311,10 @@ type Job = (usize, Scene, u32, f64);
 /// The frames of the analysis, in report order, and each one's id within its object.
 fn plan(ds: &Dataset, cfg: &CorrelateConfig) -> Result<(Vec<Job>, Vec<usize>)> {
     if cfg.bins < 2 {
-        return Err(Error::Usage(format!(
-            "--bins: expected at least 2 levels, got {}",
-            cfg.bins
-        )));
+        return Err(Error::setting(
+            "bins",
+            format!("expected at least 2 levels, got {}", cfg.bins),
+        ));
     }
     ds.require_pairs(
         &cfg.split,
@@ -670,10 +670,13 @@ pub fn merge(
         .collect();
     if !missing.is_empty() {
         let n = slots.iter().filter(|f| f.is_none()).count();
-        return Err(Error::Usage(format!(
-            "correlate --merge: {n} frame(s) in no partial (e.g. {}): a shard is missing",
-            missing.join(", ")
-        )));
+        return Err(Error::setting(
+            "merge",
+            format!(
+                "{n} frame(s) in no partial (e.g. {}): a shard is missing",
+                missing.join(", ")
+            ),
+        ));
     }
     let frames = slots
         .into_iter()

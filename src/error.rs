@@ -46,7 +46,17 @@ pub enum Error {
         #[source]
         source: image::ImageError,
     },
-    /// A bad argument that is not tied to one file (for example an unknown object name).
+    /// One setting of a run (a field of its configuration, e.g. `epochs`) has a bad
+    /// value, or is missing where the others need it. The command line names it as its
+    /// flag (`--epochs`).
+    #[error("{setting}: {message}")]
+    Setting {
+        /// The setting's name (a configuration field, snake_case).
+        setting: String,
+        /// What is wrong and what was expected.
+        message: String,
+    },
+    /// A bad request that is not tied to one file or one setting.
     #[error("{0}")]
     Usage(String),
     /// A bug: something ra6d itself got wrong (a worker thread panicked), reported
@@ -68,6 +78,14 @@ impl Error {
         Error::Invalid {
             path: path.as_ref().to_path_buf(),
             field: field.into(),
+            message: message.into(),
+        }
+    }
+
+    /// An [`Error::Setting`] for `setting` and `message`.
+    pub fn setting(setting: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::Setting {
+            setting: setting.into(),
             message: message.into(),
         }
     }

@@ -486,11 +486,14 @@ pub fn run(cfg: &FogConfig, progress: &dyn Progress) -> Result<FogReport> {
         _ => false,
     };
     if same(&cfg.dataset, &cfg.out) {
-        return Err(Error::Usage(format!(
-            "--out {}: must lie outside the input dataset {} (inputs are never modified)",
-            cfg.out.display(),
-            cfg.dataset.display()
-        )));
+        return Err(Error::setting(
+            "out",
+            format!(
+                "{}: must lie outside the input dataset {} (inputs are never modified)",
+                cfg.out.display(),
+                cfg.dataset.display()
+            ),
+        ));
     }
     let splits = if cfg.splits.is_empty() {
         ds.splits()?

@@ -757,19 +757,26 @@ pub fn train(
 ) -> crate::Result<ModelInfo> {
     use burn::optim::{AdamConfig, GradientsParams};
     use rand::SeedableRng;
-    if cfg.crop == 0
-        || cfg.crop % 4 != 0
-        || cfg.batch == 0
-        || cfg.epochs == 0
-        || cfg.steps_per_epoch == 0
-    {
-        return Err(crate::Error::Usage(
-            "--crop must be a positive multiple of 4; --batch, --epochs, --steps positive".into(),
-        ));
+    let checks = [
+        (
+            "crop",
+            cfg.crop > 0 && cfg.crop % 4 == 0,
+            "expected a positive multiple of 4",
+        ),
+        ("batch", cfg.batch > 0, "expected at least 1"),
+        ("epochs", cfg.epochs > 0, "expected at least 1"),
+        (
+            "steps_per_epoch",
+            cfg.steps_per_epoch > 0,
+            "expected at least 1",
+        ),
+    ];
+    if let Some((name, _, want)) = checks.iter().find(|c| !c.1) {
+        return Err(crate::Error::setting(*name, *want));
     }
     cfg.augment
         .check()
-        .map_err(|m| crate::Error::Usage(format!("augmentation {m}")))?;
+        .map_err(|m| crate::Error::setting("augment_params", m))?;
     for (ds, split) in sources {
         ds.require_pairs(
             split,
@@ -777,19 +784,19 @@ pub fn train(
         )?;
     }
     if !(cfg.prior_weight.is_finite() && cfg.prior_weight >= 0.0) {
-        return Err(crate::Error::Usage(format!(
-            "--prior-weight: expected a number ≥ 0, got {}",
-            cfg.prior_weight
-        )));
+        return Err(crate::Error::setting(
+            "prior_weight",
+            format!("expected a number ≥ 0, got {}", cfg.prior_weight),
+        ));
     }
     if !(cfg.transmission_weight.is_finite() && cfg.transmission_weight >= 0.0) {
-        return Err(crate::Error::Usage(format!(
-            "--transmission-weight: expected a number ≥ 0, got {}",
-            cfg.transmission_weight
-        )));
+        return Err(crate::Error::setting(
+            "transmission_weight",
+            format!("expected a number ≥ 0, got {}", cfg.transmission_weight),
+        ));
     }
     if sources.is_empty() {
-        return Err(crate::Error::Usage("--dataset: no dataset given".into()));
+        return Err(crate::Error::setting("dataset", "no dataset given"));
     }
     let mut data = Vec::new();
     let mut described = Vec::new();

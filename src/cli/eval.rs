@@ -112,7 +112,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         None => ds.models.keys().copied().collect(),
     };
     let symmetric = match &args.symmetric {
-        Some(s) => ds.resolve_objects_in(s, "--symmetric")?,
+        Some(s) => ds.resolve_objects_in(s, "symmetric")?,
         None => Vec::new(),
     };
     let files = if args.predictions.is_empty() {

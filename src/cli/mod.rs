@@ -199,6 +199,17 @@ pub mod range {
     }
 }
 
+/// The command-line flag of a library setting (a configuration field): `distill_top` is
+/// `--distill-top`; the few whose flag is named otherwise are listed.
+pub fn flag_of(setting: &str) -> String {
+    let flag = match setting {
+        "steps_per_epoch" => "steps",
+        "no_kp_loss" => "no-kp-loss",
+        other => other,
+    };
+    format!("--{}", flag.replace('_', "-"))
+}
+
 /// Runs the parsed command.
 pub fn run(cli: Cli) -> anyhow::Result<Status> {
     let ui = Ui {
@@ -249,7 +260,12 @@ pub fn print_stdout(text: &str) -> anyhow::Result<()> {
 pub fn error_message(e: &anyhow::Error) -> String {
     let mut out = String::new();
     for cause in e.chain() {
-        let text = cause.to_string();
+        let text = match cause.downcast_ref::<ra6d::Error>() {
+            Some(ra6d::Error::Setting { setting, message }) => {
+                format!("{}: {message}", flag_of(setting))
+            }
+            _ => cause.to_string(),
+        };
         if out.contains(&text) {
             continue;
         }
@@ -259,4 +275,23 @@ pub fn error_message(e: &anyhow::Error) -> String {
         out.push_str(&text);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_are_shown_as_their_flags() {
+        assert_eq!(flag_of("distill_top"), "--distill-top");
+        assert_eq!(flag_of("steps_per_epoch"), "--steps");
+        let e = anyhow::Error::new(ra6d::Error::setting("seg_balance", "expected [0, 1]"));
+        assert_eq!(error_message(&e), "--seg-balance: expected [0, 1]");
+        // a setting error under context keeps the context and shows the flag
+        let e = e.context("training");
+        assert_eq!(
+            error_message(&e),
+            "training: --seg-balance: expected [0, 1]"
+        );
+    }
 }

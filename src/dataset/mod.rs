@@ -262,7 +262,7 @@ impl Dataset {
 
     /// Resolves a comma-separated list of object names or ids (`cat,glue,16`) to ids, in
     /// the order given, without duplicates. Unknown names are an error listing the known,
-    /// blaming the list `what` (the option or field it came from, e.g. `--objects`).
+    /// blaming the setting `what` it came from (e.g. `objects`).
     pub fn resolve_objects_in(&self, spec: &str, what: &str) -> Result<Vec<u32>> {
         let mut ids = Vec::new();
         for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
@@ -281,11 +281,11 @@ impl Dataset {
                             .keys()
                             .map(|id| format!("{} ({id})", self.object_name(*id)))
                             .collect();
-                        return Err(Error::invalid(
-                            self.models_info_path(),
+                        return Err(Error::setting(
                             what,
                             format!(
-                                "unknown object \"{item}\"; known objects: {}",
+                                "unknown object \"{item}\"; known objects ({}): {}",
+                                self.models_info_path().display(),
                                 known.join(", ")
                             ),
                         ));
@@ -297,14 +297,14 @@ impl Dataset {
             }
         }
         if ids.is_empty() {
-            return Err(Error::Usage(format!("{what}: no object given")));
+            return Err(Error::setting(what, "no object given"));
         }
         Ok(ids)
     }
 
-    /// [`Dataset::resolve_objects_in`] for the `--objects` list.
+    /// [`Dataset::resolve_objects_in`] for the `objects` list.
     pub fn resolve_objects(&self, spec: &str) -> Result<Vec<u32>> {
-        self.resolve_objects_in(spec, "--objects")
+        self.resolve_objects_in(spec, "objects")
     }
 
     /// The split folders: subfolders holding at least one numeric scene folder.

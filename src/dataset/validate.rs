@@ -45,7 +45,7 @@ fn from_error(fallback: &Path, e: Error) -> Problem {
         | Error::Invalid { path, .. }
         | Error::Json { path, .. }
         | Error::Image { path, .. } => path.clone(),
-        Error::Usage(_) | Error::Internal(_) => fallback.to_path_buf(),
+        Error::Usage(_) | Error::Setting { .. } | Error::Internal(_) => fallback.to_path_buf(),
     };
     let text = e.to_string();
     let prefix = format!("{}: ", path.display());

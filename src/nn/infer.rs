@@ -187,8 +187,7 @@ impl Predictor {
     pub fn set_points(&mut self, n: usize) -> Result<()> {
         let mut c = self.info.net.clone();
         c.points = n;
-        c.check()
-            .map_err(|m| Error::Usage(format!("--points: {m}")))?;
+        c.check().map_err(|m| Error::setting("points", m))?;
         self.points = n;
         Ok(())
     }
@@ -578,8 +577,9 @@ impl Predictor {
         min_visib: f64,
     ) -> Result<std::collections::BTreeMap<u32, StageCheck>> {
         let (Some(loc), Some(cc)) = (&self.localiser, &self.info.net.crop) else {
-            return Err(Error::Usage(
-                "--stage-report needs a two-stage model (with a localiser)".into(),
+            return Err(Error::setting(
+                "stage_report",
+                "needs a two-stage model (one with a localiser)",
             ));
         };
         let k = f.camera.intrinsics().map_err(|m| {
@@ -897,7 +897,7 @@ pub fn infer_frames(
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(jobs)
             .build()
-            .map_err(|e| Error::Usage(format!("--jobs: {e}")))?;
+            .map_err(|e| Error::setting("jobs", e.to_string()))?;
         pool.install(|| frames.par_iter().map(run).collect())
     };
     progress.finish();

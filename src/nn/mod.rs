@@ -23,11 +23,13 @@ pub fn device(name: &str) -> crate::Result<burn::tensor::Device> {
         #[cfg(feature = "cuda")]
         "cuda" => Ok(burn::tensor::Device::cuda(0)),
         #[cfg(not(feature = "cuda"))]
-        "cuda" => Err(crate::Error::Usage(
-            "--device cuda: this build has no CUDA support (build with --features cuda)".into(),
+        "cuda" => Err(crate::Error::setting(
+            "device",
+            "cuda: this build has no CUDA support (build with the cargo feature cuda)",
         )),
-        other => Err(crate::Error::Usage(format!(
-            "--device: expected cpu or cuda, got \"{other}\""
-        ))),
+        other => Err(crate::Error::setting(
+            "device",
+            format!("expected cpu or cuda, got \"{other}\""),
+        )),
     }
 }

@@ -458,16 +458,27 @@ pub fn train(
 ) -> Result<ModelInfo> {
     use burn::optim::{AdamConfig, GradientsParams};
     let tc = opts.train.clone();
-    if tc.epochs == 0
-        || tc.batch == 0
-        || tc.lr.is_nan()
-        || tc.lr <= 0.0
-        || !(tc.distill_top > 0.0 && tc.distill_top <= 1.0)
-        || !(0.0..=1.0).contains(&tc.seg_balance)
-    {
-        return Err(Error::Usage(
-            "--epochs and --batch must be positive, --lr > 0, --distill-top in (0, 1], --seg-balance in [0, 1]".into(),
-        ));
+    let checks = [
+        ("epochs", tc.epochs > 0, "expected at least 1"),
+        ("batch", tc.batch > 0, "expected at least 1"),
+        (
+            "lr",
+            tc.lr > 0.0 && tc.lr.is_finite(),
+            "expected a number > 0",
+        ),
+        (
+            "distill_top",
+            tc.distill_top > 0.0 && tc.distill_top <= 1.0,
+            "expected a number in (0, 1]",
+        ),
+        (
+            "seg_balance",
+            (0.0..=1.0).contains(&tc.seg_balance),
+            "expected a number in [0, 1]",
+        ),
+    ];
+    if let Some((name, _, want)) = checks.iter().find(|c| !c.1) {
+        return Err(Error::setting(*name, *want));
     }
     if tc.role == Role::Student {
         ds.require_pairs(
@@ -486,14 +497,15 @@ pub fn train(
                 return Err(Error::invalid(
                     dir.join("config.json"),
                     "train.role",
-                    "expected a teacher model (--teacher)",
+                    "expected a teacher model",
                 ));
             }
             (Some(i), Some(n))
         }
         (Role::Student, None) if !(tc.variant.no_distill && tc.variant.from_scratch) => {
-            return Err(Error::Usage(
-                "--role student needs --teacher MODEL_DIR (or --no-distill --from-scratch)".into(),
+            return Err(Error::setting(
+                "teacher",
+                "a student needs a teacher model to start from and distil from (or no distillation and training from scratch)",
             ))
         }
         _ => (None, None),
@@ -504,10 +516,13 @@ pub fn train(
     cfg.check().map_err(Error::Usage)?;
     let objects_ids: Vec<u32> = if let Some(t) = &teacher_info {
         if !opts.objects.is_empty() && opts.objects != t.objects {
-            return Err(Error::Usage(format!(
-                "--objects {:?} differ from the teacher's objects {:?}",
-                opts.objects, t.objects
-            )));
+            return Err(Error::setting(
+                "objects",
+                format!(
+                    "{:?} differ from the teacher's objects {:?}",
+                    opts.objects, t.objects
+                ),
+            ));
         }
         t.objects.clone()
     } else if opts.objects.is_empty() {
@@ -523,8 +538,9 @@ pub fn train(
     let in_dim = if with_attention { 10 } else { 9 };
     let distil = tc.role == Role::Student && !tc.variant.no_distill;
     if tc.variant.no_kp_loss && !distil {
-        return Err(Error::Usage(
-            "--no-kp-loss needs distillation (drop --no-distill)".into(),
+        return Err(Error::setting(
+            "no_kp_loss",
+            "without the keypoint loss only distillation trains: it cannot go with no_distill",
         ));
     }
     // dehazing
@@ -532,9 +548,10 @@ pub fn train(
     let needs_dehaze = !(tc.variant.no_dehaze && tc.variant.no_attention);
     let dehaze = match tc.role {
         Role::Student if needs_dehaze => {
-            let spec = opts.dehaze.clone().ok_or_else(|| {
-                Error::Usage("a student needs a dehazing method (--dehaze)".into())
-            })?;
+            let spec = opts
+                .dehaze
+                .clone()
+                .ok_or_else(|| Error::setting("dehaze", "a student needs a dehazing method"))?;
             Some((spec.restorer(&opts.out)?, spec))
         }
         _ => None,
@@ -781,10 +798,13 @@ pub fn train(
                 l_d_val,
             ];
             if !vals[0].is_finite() {
-                return Err(Error::Usage(format!(
-                    "epoch {}: the loss is not finite (lower --lr)",
-                    epoch + 1
-                )));
+                return Err(Error::setting(
+                    "lr",
+                    format!(
+                        "epoch {}: the loss is not finite: lower the learning rate",
+                        epoch + 1
+                    ),
+                ));
             }
             for (s, v) in sums.iter_mut().zip(vals) {
                 *s += v;

@@ -139,25 +139,29 @@ pub fn assets(cfg: &SynthConfig) -> Result<Vec<Asset>> {
     let mut out = Vec::new();
     for name in &cfg.objects {
         let a = builtin_asset(name).ok_or_else(|| {
-            Error::Usage(format!(
-                "--objects: unknown built-in object \"{name}\" (built-ins: {}; add your own with --mesh PATH --name NAME)",
-                meshes::NAMES.join(", ")
-            ))
+            Error::setting(
+                "objects",
+                format!(
+                    "unknown built-in object \"{name}\" (built-ins: {}; or a mesh of your own with its name)",
+                    meshes::NAMES.join(", ")
+                ),
+            )
         })?;
         if out.iter().any(|b: &Asset| b.obj_id == a.obj_id) {
-            return Err(Error::Usage(format!(
-                "--objects: \"{name}\" is listed twice"
-            )));
+            return Err(Error::setting(
+                "objects",
+                format!("\"{name}\" is listed twice"),
+            ));
         }
         out.push(a);
     }
     let first_id = out.iter().map(|a| a.obj_id).max().unwrap_or(0).max(17) + 1;
     for (next, u) in (first_id..).zip(&cfg.user_meshes) {
         if out.iter().any(|a| a.name == u.name) {
-            return Err(Error::Usage(format!(
-                "--name: object name \"{}\" is used twice",
-                u.name
-            )));
+            return Err(Error::setting(
+                "name",
+                format!("object name \"{}\" is used twice", u.name),
+            ));
         }
         let mut mesh = mesh_io::load_mesh(&u.path)?;
         if mesh.vertices.is_empty() || mesh.faces.is_empty() {
@@ -181,8 +185,9 @@ pub fn assets(cfg: &SynthConfig) -> Result<Vec<Asset>> {
         });
     }
     if out.is_empty() {
-        return Err(Error::Usage(
-            "no objects to render (--objects or --mesh)".into(),
+        return Err(Error::setting(
+            "objects",
+            "no objects to render: give built-in objects or a mesh",
         ));
     }
     Ok(out)
@@ -661,14 +666,15 @@ pub fn run(cfg: &SynthConfig, progress: &dyn Progress) -> Result<SynthReport> {
         .check()
         .map_err(|m| Error::Usage(format!("appearance parameter {m}")))?;
     if cfg.size.width < 16 || cfg.size.height < 16 {
-        return Err(Error::Usage(format!(
-            "--size: {} is too small (at least 16x16)",
-            cfg.size
-        )));
+        return Err(Error::setting(
+            "size",
+            format!("{} is too small (at least 16x16)", cfg.size),
+        ));
     }
     if cfg.frames == 0 {
-        return Err(Error::Usage(
-            "frames per object: expected at least 1, got 0".into(),
+        return Err(Error::setting(
+            "frames",
+            "expected at least 1 per object, got 0",
         ));
     }
     let assets = assets(cfg)?;

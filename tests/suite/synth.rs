@@ -439,8 +439,17 @@ fn bad_synth_arguments_exit_2() {
     let out = t.path().join("x");
     let r = crate::util::ra6d(&["synth", "--out", s(&out), "--objects", "dog"]);
     r.expect_code(2);
+    // the library names the setting, the command line its flag
     assert!(
-        r.stderr.contains("unknown built-in object \"dog\""),
+        r.stderr
+            .contains("--objects: unknown built-in object \"dog\""),
+        "{}",
+        r.stderr
+    );
+    let r = crate::util::ra6d(&["synth", "--out", s(&out), "--objects", "cat,cat"]);
+    r.expect_code(2);
+    assert!(
+        r.stderr.contains("--objects: \"cat\" is listed twice"),
         "{}",
         r.stderr
     );
