@@ -340,9 +340,7 @@ fn agp_frame(
 ) -> crate::Result<()> {
     use crate::dataset::Condition;
     use crate::io::{exr, png};
-    let k = cam
-        .intrinsics()
-        .map_err(|m| crate::Error::invalid(scene.camera_path(), format!("\"{im}\".cam_K"), m))?;
+    let k = cam.intrinsics_of(&scene.camera_path(), im)?;
     let dpath = scene.depth_path(Condition::Aerosol, im);
     let depth = png::read_depth(&dpath, cam.depth_scale)?;
     let size = depth.size();

@@ -4,6 +4,7 @@
 //! 1]`, pixel (u, v) has u along columns and v along rows, the camera looks along +z,
 //! and a point X = ((u − cx)·z/fx, (v − cy)·z/fy, z).
 
+use crate::error::FieldError;
 use nalgebra::{Matrix3, Point3};
 
 /// Relative tolerance for the zero and one entries of a plausible `cam_K`.
@@ -39,20 +40,24 @@ impl Intrinsics {
     /// Reads a row-major 3×3 `cam_K`, checking that it is a plausible pinhole matrix:
     /// finite, positive focal lengths, last row `[0, 0, 1]`, `K[1][0] = 0`, and (when a
     /// size is given) the principal point inside the image. The error says what is wrong.
-    pub fn from_cam_k(k: &[f64], size: Option<crate::image::ImageSize>) -> Result<Self, String> {
+    pub fn from_cam_k(
+        k: &[f64],
+        size: Option<crate::image::ImageSize>,
+    ) -> Result<Self, FieldError> {
         if k.len() != 9 {
-            return Err(format!(
-                "expected 9 numbers (row-major 3x3), got {}",
-                k.len()
+            return Err(FieldError::new(
+                "cam_K",
+                format!("expected 9 numbers (row-major 3x3), got {}", k.len()),
             ));
         }
         if k.iter().any(|v| !v.is_finite()) {
-            return Err("contains a non-finite value".into());
+            return Err(FieldError::new("cam_K", "contains a non-finite value"));
         }
         let (fx, skew, cx, k10, fy, cy) = (k[0], k[1], k[2], k[3], k[4], k[5]);
         if fx <= 0.0 || fy <= 0.0 {
-            return Err(format!(
-                "focal lengths must be positive, got fx = {fx}, fy = {fy}"
+            return Err(FieldError::new(
+                "cam_K",
+                format!("focal lengths must be positive, got fx = {fx}, fy = {fy}"),
             ));
         }
         let scale = fx.abs().max(fy.abs());
@@ -61,19 +66,26 @@ impl Intrinsics {
             || k[7].abs() > CAM_K_TOLERANCE
             || (k[8] - 1.0).abs() > CAM_K_TOLERANCE
         {
-            return Err(format!(
-                "not a pinhole matrix: expected [fx, s, cx, 0, fy, cy, 0, 0, 1], got {k:?}"
+            return Err(FieldError::new(
+                "cam_K",
+                format!(
+                    "not a pinhole matrix: expected [fx, s, cx, 0, fy, cy, 0, 0, 1], got {k:?}"
+                ),
             ));
         }
         let ratio = fx / fy;
         if !(0.2..=5.0).contains(&ratio) {
-            return Err(format!("implausible aspect: fx / fy = {ratio:.3}"));
+            return Err(FieldError::new(
+                "cam_K",
+                format!("implausible aspect: fx / fy = {ratio:.3}"),
+            ));
         }
         if let Some(size) = size {
             let (w, h) = (size.width as f64, size.height as f64);
             if !(0.0..=w).contains(&cx) || !(0.0..=h).contains(&cy) {
-                return Err(format!(
-                    "principal point ({cx}, {cy}) lies outside the {size} image"
+                return Err(FieldError::new(
+                    "cam_K",
+                    format!("principal point ({cx}, {cy}) lies outside the {size} image"),
                 ));
             }
         }

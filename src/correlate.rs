@@ -467,8 +467,8 @@ impl Partial {
     /// and bytes, then per frame its samples, binned sums and density (little-endian).
     pub fn write(&self, path: &std::path::Path) -> Result<()> {
         let mut b: Vec<u8> = PARTIAL_MAGIC.to_vec();
-        let h = serde_json::to_vec(&self.header)
-            .map_err(|e| Error::invalid(path, "header", e.to_string()))?;
+        let h =
+            serde_json::to_vec(&self.header).map_err(|e| Error::malformed(path, "header", e))?;
         b.extend((h.len() as u64).to_le_bytes());
         b.extend(h);
         let put = |b: &mut Vec<u8>, v: u64| b.extend(v.to_le_bytes());
@@ -522,8 +522,8 @@ impl Partial {
         if hl > rest.len() {
             return Err(bad("header length beyond the file"));
         }
-        let header: PartialHeader = serde_json::from_slice(get(hl)?)
-            .map_err(|e| Error::invalid(path, "header", e.to_string()))?;
+        let header: PartialHeader =
+            serde_json::from_slice(get(hl)?).map_err(|e| Error::malformed(path, "header", e))?;
         if header.schema_version != PARTIAL_SCHEMA_VERSION {
             return Err(Error::invalid(
                 path,

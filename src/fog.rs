@@ -540,9 +540,7 @@ pub fn run(cfg: &FogConfig, progress: &dyn Progress) -> Result<FogReport> {
                 if !cfg.shard.keeps(k - 1) {
                     continue;
                 }
-                let k = camera
-                    .intrinsics()
-                    .map_err(|m| Error::invalid(scene.camera_path(), format!("{im}/cam_K"), m))?;
+                let k = camera.intrinsics_of(&scene.camera_path(), im)?;
                 let ts: Vec<Vector3<f64>> = gt
                     .get(&im)
                     .map(|l| l.iter().map(|e| e.pose().t).collect())
@@ -646,11 +644,11 @@ pub fn run(cfg: &FogConfig, progress: &dyn Progress) -> Result<FogReport> {
                 })
                 .collect();
             let raw = Image::from_vec(rgb.size(), raw)
-                .map_err(|e| Error::invalid(&out_depth, "pixels", e.to_string()))?;
+                .map_err(|e| Error::malformed(&out_depth, "pixels", e))?;
             png::write_depth(&out_depth, &DepthMap::new(raw, j.camera.depth_scale))?;
             if cfg.write_optical_depth {
                 let map = FloatMap::from_vec(rgb.size(), out.tau.clone())
-                    .map_err(|e| Error::invalid(&out_tau, "pixels", e.to_string()))?;
+                    .map_err(|e| Error::malformed(&out_tau, "pixels", e))?;
                 exr::write_float_map(&out_tau, &map)?;
             }
             let rec = FogRecord {

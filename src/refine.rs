@@ -22,6 +22,7 @@
 //! surface, not point identities, is fitted.
 
 use crate::camera::Intrinsics;
+use crate::error::FieldError;
 use crate::geometry::{Mesh, Pose};
 use crate::image::{DepthMap, FloatMap};
 use nalgebra::{Matrix6, Point3, Rotation3, Vector3, Vector6};
@@ -81,12 +82,15 @@ pub struct RefineModel {
 impl RefineModel {
     /// `n` area-uniform samples of the mesh's faces (seeded), each with its face's
     /// normal; a mesh without faces gives its vertices and their normals (none: an error).
-    pub fn new(mesh: &Mesh, diameter: f64, n: usize, seed: u64) -> Result<Self, String> {
+    pub fn new(mesh: &Mesh, diameter: f64, n: usize, seed: u64) -> Result<Self, FieldError> {
         let mut points = Vec::with_capacity(n);
         let mut normals = Vec::with_capacity(n);
         if mesh.faces.is_empty() {
             let Some(ns) = &mesh.normals else {
-                return Err("the mesh has neither faces nor normals".into());
+                return Err(FieldError::new(
+                    "element face",
+                    "the mesh has neither faces nor normals",
+                ));
             };
             for (p, q) in mesh.vertices.iter().zip(ns) {
                 let q = q.cast::<f64>();
@@ -105,7 +109,10 @@ impl RefineModel {
                 cum.push(total);
             }
             if total <= 0.0 {
-                return Err("the mesh's faces have no area".into());
+                return Err(FieldError::new(
+                    "element face",
+                    "the mesh's faces have no area",
+                ));
             }
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
             for _ in 0..n {
@@ -126,7 +133,7 @@ impl RefineModel {
             }
         }
         if points.is_empty() {
-            return Err("no surface samples".into());
+            return Err(FieldError::new("element face", "no surface samples"));
         }
         Ok(RefineModel {
             diameter,
@@ -503,7 +510,7 @@ pub fn refine_estimates(
         let path = ds.mesh_path(e.obj_id);
         let mesh = crate::io::mesh::load_mesh(&path)?;
         let m = RefineModel::new(&mesh, mi.diameter, cfg.samples, u64::from(e.obj_id))
-            .map_err(|m| Error::invalid(&path, "faces", m))?;
+            .map_err(|e| e.in_file(&path))?;
         models.insert(e.obj_id, m);
     }
     // the frames of the split, by (scene, image)
@@ -533,10 +540,7 @@ pub fn refine_estimates(
             let t0 = std::time::Instant::now();
             let depth_path = f.scene.depth_path(cond, f.im_id);
             let depth = crate::io::png::read_depth(&depth_path, f.camera.depth_scale)?;
-            let k = f
-                .camera
-                .intrinsics()
-                .map_err(|m| Error::invalid(f.scene.camera_path(), "cam_K", m))?;
+            let k = f.camera.intrinsics_of(&f.scene.camera_path(), f.im_id)?;
             let reliability = if weight {
                 let p = f.scene.attention_path(f.im_id);
                 if !p.exists() {
@@ -557,7 +561,7 @@ pub fn refine_estimates(
                 let rel: Vec<f32> = a.data().iter().map(|v| 1.0 - v.clamp(0.0, 1.0)).collect();
                 Some(
                     FloatMap::from_vec(a.size(), rel)
-                        .map_err(|e| Error::invalid(&p, "pixels", e.to_string()))?,
+                        .map_err(|e| Error::malformed(&p, "pixels", e))?,
                 )
             } else {
                 None

@@ -8,6 +8,7 @@
 //! residual output J = x' + Δ. Loss: SmoothL1(J, clean) + 0.3·SmoothL1(m, m_target).
 //! No GAN, VGG or SSIM term (see docs/results.md).
 
+use crate::error::FieldError;
 use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
 use burn::nn::PaddingConfig2d;
@@ -421,26 +422,29 @@ impl Augment {
     }
 
     /// Checks the ranges; the error names the field.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), FieldError> {
         for (n, [lo, hi]) in [
             ("exposure", self.exposure),
             ("gamma", self.gamma),
             ("white_balance", self.white_balance),
         ] {
             if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
-                return Err(format!("{n}: expected 0 < lo ≤ hi, got [{lo}, {hi}]"));
+                return Err(FieldError::new(
+                    n,
+                    format!("expected 0 < lo ≤ hi, got [{lo}, {hi}]"),
+                ));
             }
         }
         if !(self.noise.is_finite() && (0.0..=0.5).contains(&self.noise)) {
-            return Err(format!(
-                "noise: expected a value in [0, 0.5], got {}",
-                self.noise
+            return Err(FieldError::new(
+                "noise",
+                format!("expected a value in [0, 0.5], got {}", self.noise),
             ));
         }
         if !(self.min_scale.is_finite() && self.min_scale > 0.0 && self.min_scale <= 1.0) {
-            return Err(format!(
-                "min_scale: expected a value in (0, 1], got {}",
-                self.min_scale
+            return Err(FieldError::new(
+                "min_scale",
+                format!("expected a value in (0, 1], got {}", self.min_scale),
             ));
         }
         Ok(())
@@ -776,7 +780,7 @@ pub fn train(
     }
     cfg.augment
         .check()
-        .map_err(|m| crate::Error::setting("augment_params", m))?;
+        .map_err(|e| crate::Error::setting("augment_params", e.to_string()))?;
     for (ds, split) in sources {
         ds.require_pairs(
             split,
@@ -906,7 +910,7 @@ fn load_net(dir: &std::path::Path, dev: &Device) -> crate::Result<(ModelInfo, De
     }
     let res = net
         .load_from(&mut SafetensorsStore::from_file(&weights))
-        .map_err(|e| crate::Error::invalid(&weights, "weights", e.to_string()))?;
+        .map_err(|e| crate::Error::malformed(&weights, "weights", e))?;
     if !res.missing.is_empty() || !res.errors.is_empty() {
         return Err(crate::Error::invalid(
             &weights,

@@ -238,10 +238,7 @@ fn render_frame(inp: &Inputs<'_>, f: &FrameRef, ui: &Ui) -> anyhow::Result<(RgbI
             cond = c;
         }
     }
-    let k = f
-        .camera
-        .intrinsics()
-        .map_err(|m| Error::invalid(scene.camera_path(), format!("{im}/cam_K"), m))?;
+    let k = f.camera.intrinsics_of(&scene.camera_path(), im)?;
     let mut img = png::read_rgb(&scene.rgb_path(cond, im))?;
     let wanted = |obj: u32| inp.objects.as_ref().is_none_or(|o| o.contains(&obj));
     let gt: Vec<&GtEntry> = inp

@@ -178,7 +178,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             anyhow::bail!("--points: a student takes its teacher's N");
         }
         net.points = n;
-        net.check().map_err(|m| anyhow::anyhow!("--points: {m}"))?;
+        net.check().map_err(ra6d::error::FieldError::as_setting)?;
     }
     if let Some(j) = &args.crop_jitter {
         let v: Vec<f64> = j

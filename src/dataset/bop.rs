@@ -35,8 +35,15 @@ fn one() -> f64 {
 
 impl CameraEntry {
     /// The intrinsics, checked to be a plausible pinhole matrix (no image size check).
-    pub fn intrinsics(&self) -> std::result::Result<Intrinsics, String> {
+    pub fn intrinsics(&self) -> std::result::Result<Intrinsics, crate::error::FieldError> {
         Intrinsics::from_cam_k(&self.cam_k, None)
+    }
+
+    /// [`CameraEntry::intrinsics`] of image `im` of the `scene_camera.json` at `path`,
+    /// the error naming the file and the key (`"12".cam_K`).
+    pub fn intrinsics_of(&self, path: &std::path::Path, im: u32) -> crate::Result<Intrinsics> {
+        self.intrinsics()
+            .map_err(|e| crate::Error::invalid(path, format!("\"{im}\".{}", e.field), e.message))
     }
 }
 

@@ -198,8 +198,7 @@ pub fn claim(scene: &Scene, what: Derived, p: &Provenance, force: bool) -> Resul
             ),
         ));
     }
-    let json = serde_json::to_string_pretty(p)
-        .map_err(|e| Error::invalid(&path, "record", e.to_string()))?;
+    let json = serde_json::to_string_pretty(p).map_err(|e| Error::malformed(&path, "record", e))?;
     crate::io::write_bytes_atomic(&path, json.as_bytes())
 }
 

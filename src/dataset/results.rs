@@ -100,7 +100,7 @@ pub fn read_estimates(path: &Path, rotations: RotationCheck) -> Result<EstimateS
                 "{len} columns, expected {expected_len} like the header (BOP's results layout: scene_id,im_id,obj_id,score,R,t,time; R and t space-separated)"
             ),
         ),
-        _ => Error::invalid(path, "CSV", e.to_string()),
+        _ => Error::malformed(path, "CSV", e),
     }
     };
     let headers = rdr.headers().map_err(csv_err)?.clone();

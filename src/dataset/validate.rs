@@ -44,7 +44,9 @@ fn from_error(fallback: &Path, e: Error) -> Problem {
         Error::Io { path, .. }
         | Error::Invalid { path, .. }
         | Error::Json { path, .. }
-        | Error::Image { path, .. } => path.clone(),
+        | Error::Image { path, .. }
+        | Error::Draw { path, .. }
+        | Error::Malformed { path, .. } => path.clone(),
         Error::Usage(_) | Error::Setting { .. } | Error::Internal(_) => fallback.to_path_buf(),
     };
     let text = e.to_string();
@@ -387,7 +389,7 @@ fn check_frame(f: &FrameCheck) -> Vec<Problem> {
         Some(c) => {
             let size = sizes.first().map(|s| s.1);
             if let Err(e) = Intrinsics::from_cam_k(&c.cam_k, size) {
-                out.push(problem(&cam_path, format!("\"{}\".cam_K: {e}", f.im_id)));
+                out.push(problem(&cam_path, format!("\"{}\".{e}", f.im_id)));
             }
         }
     }

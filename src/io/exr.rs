@@ -21,7 +21,7 @@ pub fn read_float_map(path: &Path) -> Result<FloatMap> {
         .all_layers()
         .all_attributes()
         .from_file(path)
-        .map_err(|e| Error::invalid(path, "EXR", e.to_string()))?;
+        .map_err(|e| Error::malformed(path, "EXR", e))?;
     if image.layer_data.len() != 1 {
         return Err(Error::invalid(
             path,
@@ -45,17 +45,17 @@ pub fn read_float_map(path: &Path) -> Result<FloatMap> {
     }
     let size = ImageSize::new(layer.size.width(), layer.size.height());
     let values: Vec<f32> = channels[0].sample_data.values_as_f32().collect();
-    FloatMap::from_vec(size, values).map_err(|e| Error::invalid(path, "pixels", e.to_string()))
+    FloatMap::from_vec(size, values).map_err(|e| Error::malformed(path, "pixels", e))
 }
 
 /// Writes a [`FloatMap`] as a single-channel (`Y`) float32 EXR, atomically.
 pub fn write_float_map(path: &Path, map: &FloatMap) -> Result<()> {
-    let bytes = float_map_to_exr_bytes(map).map_err(|e| Error::invalid(path, "EXR", e))?;
+    let bytes = float_map_to_exr_bytes(map).map_err(|e| Error::malformed(path, "EXR", e))?;
     super::write_bytes_atomic(path, &bytes)
 }
 
 /// Encodes a [`FloatMap`] as EXR bytes (ZIP compression, one `Y` channel).
-pub fn float_map_to_exr_bytes(map: &FloatMap) -> std::result::Result<Vec<u8>, String> {
+pub fn float_map_to_exr_bytes(map: &FloatMap) -> std::result::Result<Vec<u8>, exr::error::Error> {
     let size = map.size();
     let channel = AnyChannel::new(CHANNEL_NAME, FlatSamples::F32(map.data().to_vec()));
     let encoding = Encoding {
@@ -70,11 +70,7 @@ pub fn float_map_to_exr_bytes(map: &FloatMap) -> std::result::Result<Vec<u8>, St
     );
     let image = Image::from_layer(layer);
     let mut cursor = std::io::Cursor::new(Vec::new());
-    image
-        .write()
-        .non_parallel()
-        .to_buffered(&mut cursor)
-        .map_err(|e| e.to_string())?;
+    image.write().non_parallel().to_buffered(&mut cursor)?;
     Ok(cursor.into_inner())
 }
 

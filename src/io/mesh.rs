@@ -135,7 +135,7 @@ fn load_obj(path: &Path) -> Result<Mesh> {
         ..Default::default()
     };
     let (models, _materials) =
-        tobj::load_obj(path, &opts).map_err(|e| Error::invalid(path, "OBJ", e.to_string()))?;
+        tobj::load_obj(path, &opts).map_err(|e| Error::malformed(path, "OBJ", e))?;
     let mut mesh = Mesh::default();
     let mut colors = Vec::new();
     let mut have_colors = !models.is_empty();

@@ -169,7 +169,7 @@ pub fn write_safetensors_atomic<M: burn::store::ModuleSnapshot>(
     let tmp = dir.join(format!(".{name}.tmp"));
     module
         .save_into(&mut SafetensorsStore::from_file(&tmp).overwrite(true))
-        .map_err(|e| Error::invalid(path, "weights", e.to_string()))?;
+        .map_err(|e| Error::malformed(path, "weights", e))?;
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;

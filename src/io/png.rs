@@ -86,7 +86,7 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage> {
             ))
         }
     };
-    Image::from_vec(size, rgb).map_err(|e| Error::invalid(path, "pixels", e.to_string()))
+    Image::from_vec(size, rgb).map_err(|e| Error::malformed(path, "pixels", e))
 }
 
 /// Reads a 16-bit single-channel depth PNG; `depth_scale` (mm per unit) comes from
@@ -97,7 +97,7 @@ pub fn read_depth(path: &Path, depth_scale: f64) -> Result<DepthMap> {
     match img {
         DynamicImage::ImageLuma16(b) => {
             let raw = Image::from_vec(size, b.into_raw())
-                .map_err(|e| Error::invalid(path, "pixels", e.to_string()))?;
+                .map_err(|e| Error::malformed(path, "pixels", e))?;
             Ok(DepthMap::new(raw, depth_scale))
         }
         other => Err(Error::invalid(
@@ -134,7 +134,7 @@ pub fn read_mask(path: &Path) -> Result<GrayImage> {
             ))
         }
     };
-    Image::from_vec(size, data).map_err(|e| Error::invalid(path, "pixels", e.to_string()))
+    Image::from_vec(size, data).map_err(|e| Error::malformed(path, "pixels", e))
 }
 
 fn encode_png(path: &Path, bytes: &[u8], size: ImageSize, color: ExtendedColorType) -> Result<()> {

@@ -1,5 +1,6 @@
 //! Architecture and training settings of the pose network (saved in the model directory).
 
+use crate::error::FieldError;
 use serde::{Deserialize, Serialize};
 
 /// Architecture of the pose network. Two presets: [`PoseNetConfig::paper`] (FFB6D's
@@ -251,25 +252,34 @@ impl PoseNetConfig {
     }
 
     /// Checks the numbers make a network.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), FieldError> {
         if !(self.image_scale > 0.0 && self.image_scale <= 1.0) {
-            return Err(format!(
-                "image_scale: expected (0, 1], got {}",
-                self.image_scale
+            return Err(FieldError::new(
+                "image_scale",
+                format!("expected (0, 1], got {}", self.image_scale),
             ));
         }
-        if self.knn == 0 || self.sub_ratio < 2 {
-            return Err("knn must be ≥ 1 and sub_ratio ≥ 2".into());
+        if self.knn == 0 {
+            return Err(FieldError::new("knn", "expected at least 1"));
+        }
+        if self.sub_ratio < 2 {
+            return Err(FieldError::new(
+                "sub_ratio",
+                format!("expected at least 2, got {}", self.sub_ratio),
+            ));
         }
         let r4 = self.sub_ratio.pow(4);
         if self.points < r4 || self.points % r4 != 0 {
-            return Err(format!(
-                "points: expected a multiple of sub_ratio⁴ = {r4}, got {}",
-                self.points
+            return Err(FieldError::new(
+                "points",
+                format!(
+                    "expected a multiple of sub_ratio⁴ = {r4}, got {}",
+                    self.points
+                ),
             ));
         }
         if self.keypoints == 0 {
-            return Err("keypoints: expected at least 1".into());
+            return Err(FieldError::new("keypoints", "expected at least 1"));
         }
         let all = self
             .point_widths
@@ -278,7 +288,10 @@ impl PoseNetConfig {
             .chain(&self.rgb_up_widths)
             .chain([&self.rgb_stem, &self.head_width, &self.point_fc0]);
         if all.clone().any(|&w| w == 0) || self.point_widths.iter().any(|w| w % 2 != 0) {
-            return Err("widths must be positive (point widths even)".into());
+            return Err(FieldError::new(
+                "widths",
+                "expected positive widths (the point widths even)",
+            ));
         }
         Ok(())
     }

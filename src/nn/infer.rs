@@ -187,7 +187,7 @@ impl Predictor {
     pub fn set_points(&mut self, n: usize) -> Result<()> {
         let mut c = self.info.net.clone();
         c.points = n;
-        c.check().map_err(|m| Error::setting("points", m))?;
+        c.check().map_err(crate::error::FieldError::as_setting)?;
         self.points = n;
         Ok(())
     }
@@ -275,9 +275,7 @@ impl Predictor {
     pub fn predict(&self, f: &FrameRef, seed: u64) -> Result<(Vec<Detection>, StageTimes)> {
         let t_all = Instant::now();
         let mut t = StageTimes::default();
-        let k = f.camera.intrinsics().map_err(|m| {
-            Error::invalid(f.scene.camera_path(), format!("\"{}\".cam_K", f.im_id), m)
-        })?;
+        let k = f.camera.intrinsics_of(&f.scene.camera_path(), f.im_id)?;
         let t0 = Instant::now();
         let raw = self.read(f)?;
         t.read_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -582,9 +580,7 @@ impl Predictor {
                 "needs a two-stage model (one with a localiser)",
             ));
         };
-        let k = f.camera.intrinsics().map_err(|m| {
-            Error::invalid(f.scene.camera_path(), format!("\"{}\".cam_K", f.im_id), m)
-        })?;
+        let k = f.camera.intrinsics_of(&f.scene.camera_path(), f.im_id)?;
         let raw = self.read(f)?;
         let gt_all = crate::dataset::bop::read_scene_gt(&f.scene.gt_path())?;
         let gt = gt_all.get(&f.im_id).cloned().unwrap_or_default();

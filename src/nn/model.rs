@@ -150,9 +150,7 @@ pub fn read_info(dir: &Path) -> Result<ModelInfo> {
             format!("expected \"{KIND}\", got \"{}\"", info.kind),
         ));
     }
-    info.net
-        .check()
-        .map_err(|m| Error::invalid(&path, "net", m))?;
+    info.net.check().map_err(|e| e.in_file_at(&path, "net"))?;
     if info.in_dim != 9 && info.in_dim != 10 {
         return Err(Error::invalid(
             &path,

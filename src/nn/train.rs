@@ -121,9 +121,7 @@ fn load_frames(
     frames
         .par_iter()
         .map(|f| {
-            let k = f.camera.intrinsics().map_err(|m| {
-                Error::invalid(f.scene.camera_path(), format!("\"{}\".cam_K", f.im_id), m)
-            })?;
+            let k = f.camera.intrinsics_of(&f.scene.camera_path(), f.im_id)?;
             let (clean, mut aer) = load_views(f, scale, want_clean, want_aerosol)?;
             if let (Some(v), Some((dh, raw_rgb))) = (aer.as_mut(), aerosol) {
                 let d = dh.run(&v.image);
@@ -513,7 +511,7 @@ pub fn train(
     let cfg = teacher_info
         .as_ref()
         .map_or(opts.net.clone(), |t| t.net.clone());
-    cfg.check().map_err(Error::Usage)?;
+    cfg.check().map_err(crate::error::FieldError::as_setting)?;
     let objects_ids: Vec<u32> = if let Some(t) = &teacher_info {
         if !opts.objects.is_empty() && opts.objects != t.objects {
             return Err(Error::setting(
@@ -906,7 +904,7 @@ pub fn save_optimizer_state(
                 .auto_extension(false)
                 .overwrite(true),
         )
-        .map_err(|e| Error::invalid(&w, "weights", e.to_string()))?;
+        .map_err(|e| Error::malformed(&w, "weights", e))?;
     optim
         .save(&ot)
         .map_err(|e| Error::invalid(&o, "optimizer", format!("{e:?}")))?;
@@ -932,7 +930,7 @@ pub fn load_optimizer_state(
     };
     let res = net
         .load_from(&mut BurnpackStore::from_bytes(Some(bytes(&w)?)))
-        .map_err(|e| Error::invalid(&w, "weights", e.to_string()))?;
+        .map_err(|e| Error::malformed(&w, "weights", e))?;
     if !res.missing.is_empty() || !res.errors.is_empty() {
         return Err(Error::invalid(
             &w,

@@ -8,6 +8,7 @@
 
 use super::noise;
 use crate::camera::Intrinsics;
+use crate::error::FieldError;
 use crate::image::ImageSize;
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -121,29 +122,35 @@ impl Default for AerosolParams {
 
 impl AerosolParams {
     /// Checks ranges; the error names the field.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), FieldError> {
         let pos = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("{name}: expected a positive number, got {v}"))
+                Err(FieldError::new(
+                    name,
+                    format!("expected a positive number, got {v}"),
+                ))
             }
         };
         let nonneg = |name: &str, v: f64| {
             if v.is_finite() && v >= 0.0 {
                 Ok(())
             } else {
-                Err(format!("{name}: expected a number ≥ 0, got {v}"))
+                Err(FieldError::new(
+                    name,
+                    format!("expected a number ≥ 0, got {v}"),
+                ))
             }
         };
         nonneg("density", self.density)?;
         pos("level_min", self.level_min)?;
         pos("level_max", self.level_max)?;
         if self.level_max < self.level_min {
-            return Err("level_max: must be ≥ level_min".into());
+            return Err(FieldError::new("level_max", "must be ≥ level_min"));
         }
         if self.plumes_max < self.plumes_min {
-            return Err("plumes_max: must be ≥ plumes_min".into());
+            return Err(FieldError::new("plumes_max", "must be ≥ plumes_min"));
         }
         for (n, v) in [
             ("plume_extinction", self.plume_extinction),
@@ -176,16 +183,19 @@ impl AerosolParams {
             pos(n, v)?;
         }
         if !(0.0..=1.0).contains(&self.noise_amount) {
-            return Err(format!(
-                "noise_amount: expected a value in [0, 1], got {}",
-                self.noise_amount
+            return Err(FieldError::new(
+                "noise_amount",
+                format!("expected a value in [0, 1], got {}", self.noise_amount),
             ));
         }
         if self.march_steps == 0 || self.march_steps > 1024 {
-            return Err("march_steps: expected 1..=1024".into());
+            return Err(FieldError::new("march_steps", "expected 1..=1024"));
         }
         if self.airlight.iter().any(|a| !(0.0..=1.0).contains(a)) {
-            return Err("airlight: expected three values in [0, 1]".into());
+            return Err(FieldError::new(
+                "airlight",
+                "expected three values in [0, 1]",
+            ));
         }
         Ok(())
     }
@@ -841,7 +851,7 @@ mod tests {
         assert!(bad.is_err());
         let mut q = p.clone();
         q.noise_amount = 2.0;
-        assert!(q.check().unwrap_err().starts_with("noise_amount"));
+        assert_eq!(q.check().unwrap_err().field, "noise_amount");
     }
 
     #[test]

@@ -14,6 +14,7 @@
 
 use super::noise;
 use super::scene::Draw;
+use crate::error::FieldError;
 use serde::{Deserialize, Serialize};
 
 /// The ranges appearance is drawn from (`[lo, hi]`; log-uniform for the multiplicative
@@ -87,7 +88,7 @@ impl Default for AppearanceRanges {
 
 impl AppearanceRanges {
     /// Checks every range; the error names the field.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), FieldError> {
         // (name, range, the smallest allowed value, whether lo must exceed it)
         let fields = [
             ("light_intensity", self.light_intensity, 0.0, true),
@@ -104,22 +105,34 @@ impl AppearanceRanges {
         ];
         for (name, [lo, hi], min, strict) in fields {
             if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(format!(
-                    "{name}: expected [lo, hi] with lo ≤ hi, got [{lo}, {hi}]"
+                return Err(FieldError::new(
+                    name,
+                    format!("expected [lo, hi] with lo ≤ hi, got [{lo}, {hi}]"),
                 ));
             }
             if lo < min || (strict && lo == min) {
-                return Err(format!("{name}: range [{lo}, {hi}] out of bounds"));
+                return Err(FieldError::new(
+                    name,
+                    format!("range [{lo}, {hi}] out of bounds"),
+                ));
             }
         }
-        if self.warmth[1] > 1.0 || self.tint[1] > 1.0 {
-            return Err("warmth, tint: expected values in [−1, 1]".into());
+        for (name, [_, hi]) in [("warmth", self.warmth), ("tint", self.tint)] {
+            if hi > 1.0 {
+                return Err(FieldError::new(name, "expected values in [−1, 1]"));
+            }
         }
         if self.background_chroma[1] > 1.0 {
-            return Err("background_chroma: expected values in [0, 1]".into());
+            return Err(FieldError::new(
+                "background_chroma",
+                "expected values in [0, 1]",
+            ));
         }
         if self.exposure_target[1] >= 1.0 {
-            return Err("exposure_target: expected values below 1".into());
+            return Err(FieldError::new(
+                "exposure_target",
+                "expected values below 1",
+            ));
         }
         Ok(())
     }
@@ -285,7 +298,7 @@ mod tests {
             gamma: [2.0, 1.0],
             ..r
         };
-        assert!(bad.check().unwrap_err().starts_with("gamma"));
+        assert_eq!(bad.check().unwrap_err().field, "gamma");
     }
 
     #[test]

@@ -631,7 +631,7 @@ fn write_frame(r: &RenderedFrame, p: &FramePaths, target: &Asset, with_tau: bool
     }
     if with_tau {
         let map = crate::image::FloatMap::from_vec(r.mask_visib.size(), r.tau.clone())
-            .map_err(|e| Error::invalid(&p.tau, "pixels", e.to_string()))?;
+            .map_err(|e| Error::malformed(&p.tau, "pixels", e))?;
         exr::write_float_map(&p.tau, &map)?;
     }
     let mut gt = vec![GtEntry::new(target.obj_id, &r.frame.target_pose)];

@@ -24,9 +24,15 @@
 //! [`write_ply`] and [`ply_to_bytes`] write a `Ply` in its `format`, with the classic
 //! type names; [`Ply::check`] validates a `Ply` (column lengths and kinds) before writing.
 
-use crate::error::{Error, Result};
-use std::io::Write;
+use crate::error::{Error, FieldError, Result};
 use std::path::Path;
+
+mod header;
+mod read;
+mod write;
+
+pub use read::{parse_ply, read_ply};
+pub use write::{ply_to_bytes, write_ply};
 
 /// Encoding of a PLY body.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -324,71 +330,89 @@ impl Ply {
     /// are single lines, each element has one data column per property, each column
     /// holds `count` rows of the property's kind, list counts are of an integer type and
     /// every list is short enough for it. The message names the element and property.
-    pub fn check(&self) -> std::result::Result<(), String> {
+    pub fn check(&self) -> std::result::Result<(), FieldError> {
         for (what, lines) in [("comment", &self.comments), ("obj_info", &self.obj_info)] {
             for (i, line) in lines.iter().enumerate() {
                 if line.contains(['\n', '\r']) {
-                    return Err(format!("{what} {i}: contains a line break"));
+                    return Err(FieldError::new(
+                        format!("{what} {i}"),
+                        "contains a line break",
+                    ));
                 }
             }
         }
         for e in &self.elements {
             if !valid_name(&e.name) {
-                return Err(format!(
-                    "element {:?}: the name must be a non-empty word without whitespace",
-                    e.name
+                return Err(FieldError::new(
+                    format!("element {:?}", e.name),
+                    "the name must be a non-empty word without whitespace",
                 ));
             }
             if e.data.len() != e.properties.len() {
-                return Err(format!(
-                    "element {}: {} properties but {} data columns",
-                    e.name,
-                    e.properties.len(),
-                    e.data.len()
+                return Err(FieldError::new(
+                    format!("element {}", e.name),
+                    format!(
+                        "{} properties but {} data columns",
+                        e.properties.len(),
+                        e.data.len()
+                    ),
                 ));
             }
             for (p, d) in e.properties.iter().zip(&e.data) {
                 let at = format!("element {}, property {}", e.name, p.name);
                 if !valid_name(&p.name) {
-                    return Err(format!(
-                        "element {}, property {:?}: the name must be a non-empty word \
-                         without whitespace",
-                        e.name, p.name
+                    return Err(FieldError::new(
+                        format!("element {}, property {:?}", e.name, p.name),
+                        "the name must be a non-empty word without whitespace",
                     ));
                 }
                 if d.len() != e.count {
-                    return Err(format!(
-                        "{at}: {} rows of data but the element has count {}",
-                        d.len(),
-                        e.count
+                    return Err(FieldError::new(
+                        at,
+                        format!(
+                            "{} rows of data but the element has count {}",
+                            d.len(),
+                            e.count
+                        ),
                     ));
                 }
                 match (p.kind, d) {
                     (PropertyKind::Scalar(_), PropertyData::Scalar(_)) => {}
                     (PropertyKind::List { count, .. }, PropertyData::List(lists)) => {
                         if !count.is_integer() {
-                            return Err(format!(
-                                "{at}: the list count type must be an integer type, not {}",
-                                count.name()
+                            return Err(FieldError::new(
+                                at,
+                                format!(
+                                    "the list count type must be an integer type, not {}",
+                                    count.name()
+                                ),
                             ));
                         }
                         let max = count.max_value();
                         if let Some((r, l)) =
                             lists.iter().enumerate().find(|(_, l)| l.len() as f64 > max)
                         {
-                            return Err(format!(
-                                "{at}, row {r}: {} items do not fit the count type {} \
-                                 (at most {max})",
-                                l.len(),
-                                count.name()
+                            return Err(FieldError::new(
+                                format!("{at}, row {r}"),
+                                format!(
+                                    "{} items do not fit the count type {} (at most {max})",
+                                    l.len(),
+                                    count.name()
+                                ),
                             ));
                         }
                     }
                     (PropertyKind::Scalar(_), PropertyData::List(_)) => {
-                        return Err(format!("{at}: declared scalar but the data are lists"));
+                        return Err(FieldError::new(
+                            at,
+                            "declared scalar but the data are lists",
+                        ));
                     }
                     (PropertyKind::List { .. }, PropertyData::Scalar(_)) => {
-                        return Err(format!("{at}: declared list but the data are scalars"));
+                        return Err(FieldError::new(
+                            at,
+                            "declared list but the data are scalars",
+                        ));
                     }
                 }
             }
@@ -401,877 +425,10 @@ fn valid_name(name: &str) -> bool {
     !name.is_empty() && !name.chars().any(|c| c.is_whitespace() || c.is_control())
 }
 
-// ---------------------------------------------------------------------------------------
-// Reading
-// ---------------------------------------------------------------------------------------
-
-/// Reads and parses the PLY file at `path`; errors name the file.
-pub fn read_ply(path: &Path) -> Result<Ply> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    parse_ply(&bytes, path)
-}
-
-/// Parses a PLY file held in `bytes`; `path` is only used in error messages.
-pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<Ply> {
-    let header = parse_header(bytes, path)?;
-    let body = bytes.get(header.body_start..).unwrap_or(&[]);
-    let elements = match header.format {
-        PlyFormat::Ascii => read_ascii_body(body, header.elements, path)?,
-        PlyFormat::BinaryLittleEndian => read_binary_body(body, header.elements, false, path)?,
-        PlyFormat::BinaryBigEndian => read_binary_body(body, header.elements, true, path)?,
-    };
-    Ok(Ply {
-        format: header.format,
-        comments: header.comments,
-        obj_info: header.obj_info,
-        elements,
-    })
-}
-
-/// An element as declared in the header.
-struct Decl {
-    name: String,
-    count: usize,
-    properties: Vec<Property>,
-}
-
-struct Header {
-    format: PlyFormat,
-    comments: Vec<String>,
-    obj_info: Vec<String>,
-    elements: Vec<Decl>,
-    body_start: usize,
-}
-
-/// A short, printable excerpt of untrusted text for an error message.
-fn snippet(bytes: &[u8]) -> String {
-    let text = String::from_utf8_lossy(&bytes[..bytes.len().min(40)]);
-    let mut s: String = text.escape_debug().collect();
-    if bytes.len() > 40 {
-        s.push_str("...");
-    }
-    s
-}
-
-/// Drops the one space or tab that separates a keyword from its text.
-fn strip_separator(rest: &str) -> &str {
-    rest.strip_prefix([' ', '\t']).unwrap_or(rest)
-}
-
-fn parse_header(bytes: &[u8], path: &Path) -> Result<Header> {
-    let bad_magic = || {
-        let first = bytes.split(|&b| b == b'\n').next().unwrap_or(&[]);
-        Error::invalid(
-            path,
-            "header",
-            format!(
-                "not a PLY file: expected the magic line `ply` at the start, found `{}`",
-                snippet(first)
-            ),
-        )
-    };
-    if !bytes.starts_with(b"ply") {
-        return Err(bad_magic());
-    }
-    let mut format: Option<PlyFormat> = None;
-    let mut comments = Vec::new();
-    let mut obj_info = Vec::new();
-    let mut elements: Vec<Decl> = Vec::new();
-    let mut pos = 0usize;
-    let mut line_no = 0usize;
-    loop {
-        let Some(rest) = bytes.get(pos..).filter(|r| !r.is_empty()) else {
-            return Err(Error::invalid(
-                path,
-                "header",
-                format!(
-                    "missing `end_header`: the file ends after {line_no} header lines \
-                     (expected a line `end_header` before the data)"
-                ),
-            ));
-        };
-        let (raw, next) = match rest.iter().position(|&b| b == b'\n') {
-            Some(i) => (&rest[..i], pos + i + 1),
-            None => (rest, bytes.len()),
-        };
-        pos = next;
-        line_no += 1;
-        let raw = raw.strip_suffix(b"\r").unwrap_or(raw);
-        let text = String::from_utf8_lossy(raw);
-        if line_no == 1 {
-            if text.trim_end() != "ply" {
-                return Err(bad_magic());
-            }
-            continue;
-        }
-        let err = |msg: String| Error::invalid(path, format!("header, line {line_no}"), msg);
-        let trimmed = text.trim_start();
-        let (keyword, rest) = match trimmed.find(|c: char| c.is_ascii_whitespace()) {
-            Some(i) => (&trimmed[..i], &trimmed[i..]),
-            None => (trimmed, ""),
-        };
-        let tokens: Vec<&str> = rest.split_ascii_whitespace().collect();
-        match keyword {
-            "" => {}
-            "comment" => comments.push(strip_separator(rest).to_string()),
-            "obj_info" => obj_info.push(strip_separator(rest).to_string()),
-            "format" => {
-                if format.is_some() {
-                    return Err(err("a second `format` line".into()));
-                }
-                let [name, version] = tokens[..] else {
-                    return Err(err(format!(
-                        "expected `format <ascii|binary_little_endian|binary_big_endian> 1.0`, \
-                         found `{}`",
-                        snippet(raw)
-                    )));
-                };
-                let Some(f) = PlyFormat::from_header_name(name) else {
-                    return Err(err(format!(
-                        "unknown format `{}` (expected ascii, binary_little_endian or \
-                         binary_big_endian)",
-                        snippet(name.as_bytes())
-                    )));
-                };
-                if version.parse::<f64>().ok() != Some(1.0) {
-                    return Err(err(format!(
-                        "unsupported PLY version `{}` (expected 1.0)",
-                        snippet(version.as_bytes())
-                    )));
-                }
-                format = Some(f);
-            }
-            "element" => {
-                let [name, count] = tokens[..] else {
-                    return Err(err(format!(
-                        "expected `element <name> <count>`, found `{}`",
-                        snippet(raw)
-                    )));
-                };
-                let count = count.parse::<usize>().map_err(|_| {
-                    err(format!(
-                        "element {}: the count `{}` is not a non-negative integer",
-                        snippet(name.as_bytes()),
-                        snippet(count.as_bytes())
-                    ))
-                })?;
-                elements.push(Decl {
-                    name: name.to_string(),
-                    count,
-                    properties: Vec::new(),
-                });
-            }
-            "property" => {
-                let Some(element) = elements.last_mut() else {
-                    return Err(err("a `property` line before any `element` line".into()));
-                };
-                let ty = |name: &str| {
-                    ScalarType::from_name(name).ok_or_else(|| {
-                        err(format!(
-                            "element {}: unknown property type `{}` (expected char, uchar, \
-                             short, ushort, int, uint, float, double, int8, uint8, int16, \
-                             uint16, int32, uint32, float32 or float64)",
-                            element.name,
-                            snippet(name.as_bytes())
-                        ))
-                    })
-                };
-                let property = match tokens[..] {
-                    ["list", count, item, name] => {
-                        let count_ty = ty(count)?;
-                        let item_ty = ty(item)?;
-                        if !count_ty.is_integer() {
-                            return Err(err(format!(
-                                "element {}, property {name}: the list count type must be an \
-                                 integer type, not {count}",
-                                element.name
-                            )));
-                        }
-                        Property::list(name, count_ty, item_ty)
-                    }
-                    [t, name] if t != "list" => Property::scalar(name, ty(t)?),
-                    _ => {
-                        return Err(err(format!(
-                            "element {}: expected `property <type> <name>` or `property list \
-                             <count type> <item type> <name>`, found `{}`",
-                            element.name,
-                            snippet(raw)
-                        )))
-                    }
-                };
-                element.properties.push(property);
-            }
-            "end_header" => {
-                if !tokens.is_empty() {
-                    return Err(err(format!(
-                        "unexpected text after `end_header`: `{}`",
-                        snippet(raw)
-                    )));
-                }
-                let Some(format) = format else {
-                    return Err(err(
-                        "the header has no `format` line (expected `format ascii 1.0`, \
-                         `format binary_little_endian 1.0` or `format binary_big_endian 1.0`)"
-                            .into(),
-                    ));
-                };
-                return Ok(Header {
-                    format,
-                    comments,
-                    obj_info,
-                    elements,
-                    body_start: pos,
-                });
-            }
-            _ => {
-                return Err(err(format!(
-                    "unexpected header line `{}` (expected format, comment, obj_info, element, \
-                     property or end_header; is `end_header` missing?)",
-                    snippet(raw)
-                )))
-            }
-        }
-    }
-}
-
-/// Context of the element being read, for error messages.
-struct Ctx<'a> {
-    path: &'a Path,
-    element: &'a str,
-    count: usize,
-}
-
-impl Ctx<'_> {
-    /// The body ends before row `row` is complete.
-    fn truncated(&self, row: usize, property: &str) -> Error {
-        Error::invalid(
-            self.path,
-            format!("element {}", self.element),
-            format!(
-                "declared {} rows, data ends at row {row} (in property {property}); the \
-                 declared count is wrong or the file is truncated",
-                self.count
-            ),
-        )
-    }
-
-    /// A bad value at `row`, `property`.
-    fn at(&self, row: usize, property: &str, message: String) -> Error {
-        Error::invalid(
-            self.path,
-            format!("element {}, row {row}, property {property}", self.element),
-            message,
-        )
-    }
-}
-
-/// A column being filled, with its types.
-enum Column {
-    Scalar(ScalarType, Vec<f64>),
-    List(ScalarType, ScalarType, Vec<Vec<f64>>),
-}
-
-impl Column {
-    fn new(kind: PropertyKind, capacity: usize) -> Self {
-        match kind {
-            PropertyKind::Scalar(t) => Column::Scalar(t, Vec::with_capacity(capacity)),
-            PropertyKind::List { count, item } => {
-                Column::List(count, item, Vec::with_capacity(capacity))
-            }
-        }
-    }
-
-    fn into_data(self) -> PropertyData {
-        match self {
-            Column::Scalar(_, v) => PropertyData::Scalar(v),
-            Column::List(_, _, v) => PropertyData::List(v),
-        }
-    }
-}
-
-fn trailing_error(path: &Path, elements: &[Element], found: &[u8]) -> Error {
-    let after = match elements.last() {
-        Some(e) => format!("after the last element ({} with {} rows)", e.name, e.count),
-        None => "after the header (no elements are declared)".to_string(),
-    };
-    Error::invalid(
-        path,
-        "body",
-        format!(
-            "unexpected data {after}: `{}`; the declared element counts may be wrong",
-            snippet(found)
-        ),
-    )
-}
-
-// --- binary ----------------------------------------------------------------------------
-
-/// Decodes one value; `b` holds exactly `ty.size()` bytes.
-#[inline(always)]
-fn decode(ty: ScalarType, b: &[u8], big: bool) -> f64 {
-    macro_rules! rd {
-        ($t:ty, $n:expr) => {{
-            let mut a = [0u8; $n];
-            a.copy_from_slice(&b[..$n]);
-            f64::from(if big {
-                <$t>::from_be_bytes(a)
-            } else {
-                <$t>::from_le_bytes(a)
-            })
-        }};
-    }
-    match ty {
-        ScalarType::I8 => rd!(i8, 1),
-        ScalarType::U8 => rd!(u8, 1),
-        ScalarType::I16 => rd!(i16, 2),
-        ScalarType::U16 => rd!(u16, 2),
-        ScalarType::I32 => rd!(i32, 4),
-        ScalarType::U32 => rd!(u32, 4),
-        ScalarType::F32 => rd!(f32, 4),
-        ScalarType::F64 => rd!(f64, 8),
-    }
-}
-
-/// Appends the column at byte offset `off` of every `stride`-byte row of `block` to `out`.
-/// `off + ty.size() <= stride` and `stride > 0`.
-fn read_column(
-    block: &[u8],
-    stride: usize,
-    off: usize,
-    ty: ScalarType,
-    big: bool,
-    out: &mut Vec<f64>,
-) {
-    macro_rules! col {
-        ($t:ty, $n:expr, $from:ident) => {
-            out.extend(block.chunks_exact(stride).map(|row| {
-                let mut a = [0u8; $n];
-                a.copy_from_slice(&row[off..off + $n]);
-                f64::from(<$t>::$from(a))
-            }))
-        };
-    }
-    match (ty, big) {
-        (ScalarType::I8, _) => col!(i8, 1, from_le_bytes),
-        (ScalarType::U8, _) => col!(u8, 1, from_le_bytes),
-        (ScalarType::I16, false) => col!(i16, 2, from_le_bytes),
-        (ScalarType::I16, true) => col!(i16, 2, from_be_bytes),
-        (ScalarType::U16, false) => col!(u16, 2, from_le_bytes),
-        (ScalarType::U16, true) => col!(u16, 2, from_be_bytes),
-        (ScalarType::I32, false) => col!(i32, 4, from_le_bytes),
-        (ScalarType::I32, true) => col!(i32, 4, from_be_bytes),
-        (ScalarType::U32, false) => col!(u32, 4, from_le_bytes),
-        (ScalarType::U32, true) => col!(u32, 4, from_be_bytes),
-        (ScalarType::F32, false) => col!(f32, 4, from_le_bytes),
-        (ScalarType::F32, true) => col!(f32, 4, from_be_bytes),
-        (ScalarType::F64, false) => col!(f64, 8, from_le_bytes),
-        (ScalarType::F64, true) => col!(f64, 8, from_be_bytes),
-    }
-}
-
-fn read_binary_body(body: &[u8], decls: Vec<Decl>, big: bool, path: &Path) -> Result<Vec<Element>> {
-    let mut pos = 0usize;
-    let mut elements = Vec::with_capacity(decls.len());
-    for decl in decls {
-        let rest = body.get(pos..).unwrap_or(&[]);
-        let ctx = Ctx {
-            path,
-            element: &decl.name,
-            count: decl.count,
-        };
-        let fixed = decl
-            .properties
-            .iter()
-            .all(|p| matches!(p.kind, PropertyKind::Scalar(_)));
-        let (data, used) = if fixed {
-            read_binary_fixed(rest, &decl.properties, &ctx, big)?
-        } else {
-            read_binary_rows(rest, &decl.properties, &ctx, big)?
-        };
-        pos += used;
-        elements.push(Element {
-            name: decl.name,
-            count: decl.count,
-            properties: decl.properties,
-            data,
-        });
-    }
-    let tail = body.get(pos..).unwrap_or(&[]);
-    if let Some(i) = tail.iter().position(|b| !b.is_ascii_whitespace()) {
-        return Err(trailing_error(path, &elements, &tail[i..]));
-    }
-    Ok(elements)
-}
-
-/// Reads an element whose properties are all scalars: fixed-size rows, decoded column by
-/// column. Returns the columns and the number of bytes used.
-fn read_binary_fixed(
-    rest: &[u8],
-    props: &[Property],
-    ctx: &Ctx,
-    big: bool,
-) -> Result<(Vec<PropertyData>, usize)> {
-    let mut layout = Vec::with_capacity(props.len());
-    let mut stride = 0usize;
-    for p in props {
-        if let PropertyKind::Scalar(t) = p.kind {
-            layout.push((stride, t));
-            stride += t.size();
-        }
-    }
-    if stride == 0 || ctx.count == 0 {
-        let data = props
-            .iter()
-            .map(|_| PropertyData::Scalar(Vec::new()))
-            .collect();
-        return Ok((data, 0));
-    }
-    let needed = match ctx.count.checked_mul(stride) {
-        Some(n) if n <= rest.len() => n,
-        _ => {
-            let rows = rest.len() / stride;
-            let rem = rest.len() % stride;
-            let name = props
-                .iter()
-                .zip(&layout)
-                .find(|(_, &(off, t))| off + t.size() > rem)
-                .map_or("?", |(p, _)| p.name.as_str());
-            return Err(ctx.truncated(rows, name));
-        }
-    };
-    let block = &rest[..needed];
-    let data = layout
-        .iter()
-        .map(|&(off, t)| {
-            let mut col = Vec::with_capacity(ctx.count);
-            read_column(block, stride, off, t, big, &mut col);
-            PropertyData::Scalar(col)
-        })
-        .collect();
-    Ok((data, needed))
-}
-
-/// Reads an element with list properties row by row. Returns the columns and the number
-/// of bytes used.
-fn read_binary_rows(
-    rest: &[u8],
-    props: &[Property],
-    ctx: &Ctx,
-    big: bool,
-) -> Result<(Vec<PropertyData>, usize)> {
-    let min_row: usize = props
-        .iter()
-        .map(|p| match p.kind {
-            PropertyKind::Scalar(t) => t.size(),
-            PropertyKind::List { count, .. } => count.size(),
-        })
-        .sum::<usize>()
-        .max(1);
-    let capacity = ctx.count.min(rest.len() / min_row);
-    let mut cols: Vec<Column> = props
-        .iter()
-        .map(|p| Column::new(p.kind, capacity))
-        .collect();
-    let mut pos = 0usize;
-    for row in 0..ctx.count {
-        for (p, col) in props.iter().zip(cols.iter_mut()) {
-            match col {
-                Column::Scalar(t, v) => {
-                    let n = t.size();
-                    let Some(b) = rest.get(pos..pos + n) else {
-                        return Err(ctx.truncated(row, &p.name));
-                    };
-                    v.push(decode(*t, b, big));
-                    pos += n;
-                }
-                Column::List(ct, it, v) => {
-                    let Some(b) = rest.get(pos..pos + ct.size()) else {
-                        return Err(ctx.truncated(row, &p.name));
-                    };
-                    let n = decode(*ct, b, big);
-                    pos += ct.size();
-                    if n < 0.0 {
-                        return Err(ctx.at(
-                            row,
-                            &p.name,
-                            format!("list count {n} is negative (expected a count >= 0)"),
-                        ));
-                    }
-                    let n = n as usize;
-                    let isz = it.size();
-                    let end = n.checked_mul(isz).and_then(|k| pos.checked_add(k));
-                    let Some(b) = end.and_then(|end| rest.get(pos..end)) else {
-                        return Err(ctx.truncated(row, &p.name));
-                    };
-                    let item = *it;
-                    v.push(b.chunks_exact(isz).map(|c| decode(item, c, big)).collect());
-                    pos += b.len();
-                }
-            }
-        }
-    }
-    Ok((cols.into_iter().map(Column::into_data).collect(), pos))
-}
-
-// --- ASCII -----------------------------------------------------------------------------
-
-/// Whitespace-separated tokens of an ASCII body.
-struct Tokens<'a> {
-    bytes: &'a [u8],
-    pos: usize,
-}
-
-impl<'a> Tokens<'a> {
-    #[inline]
-    fn next_token(&mut self) -> Option<&'a [u8]> {
-        let b = self.bytes;
-        let mut i = self.pos;
-        while i < b.len() && b[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        if i >= b.len() {
-            self.pos = i;
-            return None;
-        }
-        let start = i;
-        while i < b.len() && !b[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        self.pos = i;
-        Some(&b[start..i])
-    }
-
-    fn remaining(&self) -> usize {
-        self.bytes.len().saturating_sub(self.pos)
-    }
-}
-
-/// Parses a decimal token for a property of type `ty`. `float` values are parsed as
-/// `f32` (so that ASCII and binary files give the same values); other types as `f64`.
-#[inline]
-fn parse_number(tok: &[u8], ty: ScalarType) -> Option<f64> {
-    let s = std::str::from_utf8(tok).ok()?;
-    if ty == ScalarType::F32 {
-        s.parse::<f32>().ok().map(f64::from)
-    } else {
-        s.parse::<f64>().ok()
-    }
-}
-
-fn read_ascii_body(body: &[u8], decls: Vec<Decl>, path: &Path) -> Result<Vec<Element>> {
-    let mut toks = Tokens {
-        bytes: body,
-        pos: 0,
-    };
-    let mut elements = Vec::with_capacity(decls.len());
-    for decl in decls {
-        let ctx = Ctx {
-            path,
-            element: &decl.name,
-            count: decl.count,
-        };
-        let props = &decl.properties;
-        let data = if props.is_empty() {
-            Vec::new()
-        } else {
-            // Each row holds at least one token per property, each of at least one byte
-            // followed by a separator.
-            let capacity = ctx.count.min(toks.remaining() / (2 * props.len()) + 1);
-            let mut cols: Vec<Column> = props
-                .iter()
-                .map(|p| Column::new(p.kind, capacity))
-                .collect();
-            for row in 0..ctx.count {
-                for (p, col) in props.iter().zip(cols.iter_mut()) {
-                    match col {
-                        Column::Scalar(t, v) => {
-                            let tok = toks
-                                .next_token()
-                                .ok_or_else(|| ctx.truncated(row, &p.name))?;
-                            let x = parse_number(tok, *t).ok_or_else(|| {
-                                ctx.at(
-                                    row,
-                                    &p.name,
-                                    format!(
-                                        "expected a number ({}), found `{}`",
-                                        t.name(),
-                                        snippet(tok)
-                                    ),
-                                )
-                            })?;
-                            v.push(x);
-                        }
-                        Column::List(ct, it, v) => {
-                            let tok = toks
-                                .next_token()
-                                .ok_or_else(|| ctx.truncated(row, &p.name))?;
-                            let n = read_ascii_count(tok, *ct, &ctx, row, &p.name)?;
-                            let mut items = Vec::with_capacity(n.min(toks.remaining() / 2 + 1));
-                            for k in 0..n {
-                                let tok = toks
-                                    .next_token()
-                                    .ok_or_else(|| ctx.truncated(row, &p.name))?;
-                                let x = parse_number(tok, *it).ok_or_else(|| {
-                                    ctx.at(
-                                        row,
-                                        &p.name,
-                                        format!(
-                                            "list item {k}: expected a number ({}), found `{}`",
-                                            it.name(),
-                                            snippet(tok)
-                                        ),
-                                    )
-                                })?;
-                                items.push(x);
-                            }
-                            v.push(items);
-                        }
-                    }
-                }
-            }
-            cols.into_iter().map(Column::into_data).collect()
-        };
-        elements.push(Element {
-            name: decl.name,
-            count: decl.count,
-            properties: decl.properties,
-            data,
-        });
-    }
-    if let Some(tok) = toks.next_token() {
-        return Err(trailing_error(path, &elements, tok));
-    }
-    Ok(elements)
-}
-
-/// Parses an ASCII list count: a non-negative integer that fits `ty`.
-fn read_ascii_count(
-    tok: &[u8],
-    ty: ScalarType,
-    ctx: &Ctx,
-    row: usize,
-    prop: &str,
-) -> Result<usize> {
-    let n = parse_number(tok, ScalarType::F64).filter(|n| n.is_finite() && n.fract() == 0.0);
-    match n {
-        None => Err(ctx.at(
-            row,
-            prop,
-            format!(
-                "expected an integer list count ({}), found `{}`",
-                ty.name(),
-                snippet(tok)
-            ),
-        )),
-        Some(n) if n < 0.0 => Err(ctx.at(
-            row,
-            prop,
-            format!("list count {n} is negative (expected a count >= 0)"),
-        )),
-        Some(n) if n > ty.max_value() => Err(ctx.at(
-            row,
-            prop,
-            format!(
-                "list count {n} does not fit the count type {} (at most {})",
-                ty.name(),
-                ty.max_value()
-            ),
-        )),
-        Some(n) => Ok(n as usize),
-    }
-}
-
-// ---------------------------------------------------------------------------------------
-// Writing
-// ---------------------------------------------------------------------------------------
-
-/// Buffered bytes are handed to the writer once they exceed this size.
-const FLUSH_AT: usize = 1 << 16;
-
-/// Writes `ply` in `ply.format`: the header (`format ... 1.0`, comments, obj_info,
-/// elements and properties with the classic type names, `end_header`), then the body.
-///
-/// Binary values are cast to the declared type: floats with `as f32` (or kept as `f64`),
-/// integers rounded to nearest and saturated. ASCII rows go one per line, tokens separated
-/// by one space; integers are printed as integers, floats in Rust's shortest round-trip
-/// form, lists as the count followed by the items. Fails with
-/// [`std::io::ErrorKind::InvalidInput`] (before writing anything) if [`Ply::check`] fails.
-pub fn write_ply(ply: &Ply, w: &mut dyn Write) -> std::io::Result<()> {
-    ply.check()
-        .map_err(|m| std::io::Error::new(std::io::ErrorKind::InvalidInput, m))?;
-    let mut buf: Vec<u8> = Vec::with_capacity(FLUSH_AT + 4096);
-    write_header(ply, &mut buf)?;
-    match ply.format {
-        PlyFormat::Ascii => write_ascii_body(ply, &mut buf, w)?,
-        PlyFormat::BinaryLittleEndian => write_binary_body(ply, false, &mut buf, w)?,
-        PlyFormat::BinaryBigEndian => write_binary_body(ply, true, &mut buf, w)?,
-    }
-    w.write_all(&buf)
-}
-
-/// Serialises `ply` with [`write_ply`] into a byte vector. Returns an empty vector if
-/// [`Ply::check`] fails (call it first to get the reason).
-pub fn ply_to_bytes(ply: &Ply) -> Vec<u8> {
-    let mut out = Vec::new();
-    if write_ply(ply, &mut out).is_err() {
-        out.clear();
-    }
-    out
-}
-
-fn write_header(ply: &Ply, buf: &mut Vec<u8>) -> std::io::Result<()> {
-    writeln!(buf, "ply")?;
-    writeln!(buf, "format {} 1.0", ply.format.header_name())?;
-    for (keyword, lines) in [("comment", &ply.comments), ("obj_info", &ply.obj_info)] {
-        for line in lines {
-            if line.is_empty() {
-                writeln!(buf, "{keyword}")?;
-            } else {
-                writeln!(buf, "{keyword} {line}")?;
-            }
-        }
-    }
-    for e in &ply.elements {
-        writeln!(buf, "element {} {}", e.name, e.count)?;
-        for p in &e.properties {
-            match p.kind {
-                PropertyKind::Scalar(t) => writeln!(buf, "property {} {}", t.name(), p.name)?,
-                PropertyKind::List { count, item } => writeln!(
-                    buf,
-                    "property list {} {} {}",
-                    count.name(),
-                    item.name(),
-                    p.name
-                )?,
-            }
-        }
-    }
-    writeln!(buf, "end_header")
-}
-
-fn mismatch(e: &Element, p: &Property) -> std::io::Error {
-    std::io::Error::new(
-        std::io::ErrorKind::InvalidInput,
-        format!(
-            "element {}, property {}: data do not match the property",
-            e.name, p.name
-        ),
-    )
-}
-
-#[inline]
-fn encode(ty: ScalarType, v: f64, big: bool, buf: &mut Vec<u8>) {
-    macro_rules! wr {
-        ($x:expr) => {{
-            let x = $x;
-            if big {
-                buf.extend_from_slice(&x.to_be_bytes())
-            } else {
-                buf.extend_from_slice(&x.to_le_bytes())
-            }
-        }};
-    }
-    match ty {
-        ScalarType::I8 => wr!(v.round() as i8),
-        ScalarType::U8 => wr!(v.round() as u8),
-        ScalarType::I16 => wr!(v.round() as i16),
-        ScalarType::U16 => wr!(v.round() as u16),
-        ScalarType::I32 => wr!(v.round() as i32),
-        ScalarType::U32 => wr!(v.round() as u32),
-        ScalarType::F32 => wr!(v as f32),
-        ScalarType::F64 => wr!(v),
-    }
-}
-
-fn write_binary_body(
-    ply: &Ply,
-    big: bool,
-    buf: &mut Vec<u8>,
-    w: &mut dyn Write,
-) -> std::io::Result<()> {
-    for e in &ply.elements {
-        for r in 0..e.count {
-            for (p, d) in e.properties.iter().zip(&e.data) {
-                match (p.kind, d) {
-                    (PropertyKind::Scalar(t), PropertyData::Scalar(v)) => {
-                        encode(t, v[r], big, buf);
-                    }
-                    (PropertyKind::List { count, item }, PropertyData::List(l)) => {
-                        let items = &l[r];
-                        encode(count, items.len() as f64, big, buf);
-                        for &x in items {
-                            encode(item, x, big, buf);
-                        }
-                    }
-                    _ => return Err(mismatch(e, p)),
-                }
-            }
-            if buf.len() >= FLUSH_AT {
-                w.write_all(buf)?;
-                buf.clear();
-            }
-        }
-    }
-    Ok(())
-}
-
-fn write_ascii_value(ty: ScalarType, v: f64, buf: &mut Vec<u8>) -> std::io::Result<()> {
-    match ty {
-        ScalarType::I8 => write!(buf, "{}", v.round() as i8),
-        ScalarType::U8 => write!(buf, "{}", v.round() as u8),
-        ScalarType::I16 => write!(buf, "{}", v.round() as i16),
-        ScalarType::U16 => write!(buf, "{}", v.round() as u16),
-        ScalarType::I32 => write!(buf, "{}", v.round() as i32),
-        ScalarType::U32 => write!(buf, "{}", v.round() as u32),
-        ScalarType::F32 => write!(buf, "{}", v as f32),
-        ScalarType::F64 => write!(buf, "{v}"),
-    }
-}
-
-fn write_ascii_body(ply: &Ply, buf: &mut Vec<u8>, w: &mut dyn Write) -> std::io::Result<()> {
-    for e in &ply.elements {
-        for r in 0..e.count {
-            let mut first = true;
-            let mut sep = |buf: &mut Vec<u8>| {
-                if !first {
-                    buf.push(b' ');
-                }
-                first = false;
-            };
-            for (p, d) in e.properties.iter().zip(&e.data) {
-                match (p.kind, d) {
-                    (PropertyKind::Scalar(t), PropertyData::Scalar(v)) => {
-                        sep(buf);
-                        write_ascii_value(t, v[r], buf)?;
-                    }
-                    (PropertyKind::List { item, .. }, PropertyData::List(l)) => {
-                        let items = &l[r];
-                        sep(buf);
-                        write!(buf, "{}", items.len())?;
-                        for &x in items {
-                            buf.push(b' ');
-                            write_ascii_value(item, x, buf)?;
-                        }
-                    }
-                    _ => return Err(mismatch(e, p)),
-                }
-            }
-            buf.push(b'\n');
-            if buf.len() >= FLUSH_AT {
-                w.write_all(buf)?;
-                buf.clear();
-            }
-        }
-    }
-    Ok(())
-}
-
-// ---------------------------------------------------------------------------------------
-// Tests
-// ---------------------------------------------------------------------------------------
-
 #[cfg(test)]
 mod tests {
+    use super::read::*;
+    use super::write::*;
     use super::*;
 
     fn p() -> &'static Path {
@@ -1779,7 +936,7 @@ mod tests {
         let mut ply = small_mesh(PlyFormat::BinaryLittleEndian);
         ply.elements[0].data[0] = PropertyData::Scalar(vec![1.0]);
         let msg = ply.check().unwrap_err();
-        assert!(msg.contains("element vertex, property x"), "{msg}");
+        assert_eq!(msg.field, "element vertex, property x", "{msg}");
         assert!(ply_to_bytes(&ply).is_empty());
         let mut out = Vec::new();
         let e = write_ply(&ply, &mut out).unwrap_err();
@@ -1788,15 +945,15 @@ mod tests {
 
         let mut ply = small_mesh(PlyFormat::Ascii);
         ply.elements[1].data[0] = PropertyData::Scalar(vec![0.0, 1.0]);
-        assert!(ply.check().unwrap_err().contains("scalars"));
+        assert!(ply.check().unwrap_err().message.contains("scalars"));
 
         let mut ply = small_mesh(PlyFormat::Ascii);
         ply.elements[1].data[0] = PropertyData::List(vec![vec![0.0; 256], vec![]]);
-        assert!(ply.check().unwrap_err().contains("do not fit"));
+        assert!(ply.check().unwrap_err().message.contains("do not fit"));
 
         let mut ply = small_mesh(PlyFormat::Ascii);
         ply.elements[1].data.pop();
-        assert!(ply.check().unwrap_err().contains("data columns"));
+        assert!(ply.check().unwrap_err().message.contains("data columns"));
 
         let mut ply = small_mesh(PlyFormat::Ascii);
         ply.elements[0].properties[0].name = "two words".into();
