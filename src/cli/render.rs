@@ -8,7 +8,10 @@ use ra6d::dataset::{Condition, Dataset, FrameRef};
 use ra6d::geometry::Mesh;
 use ra6d::image::RgbImage;
 use ra6d::io::{exr, mesh as mesh_io, png};
-use ra6d::report::render::{self as draw, PoseOverlay, Style};
+use ra6d::metrics::eval::ObjectModel;
+use ra6d::metrics::{Metric, ModelPoints};
+use ra6d::report::annotate;
+use ra6d::report::render::{self as draw, PoseOverlay, Style, Verdict};
 use ra6d::report::sheet;
 use ra6d::Error;
 use std::collections::{BTreeMap, BTreeSet};
@@ -20,8 +23,11 @@ use std::path::{Path, PathBuf};
 /// instance, the GT pose in green and the highest-scoring estimate of that object in
 /// magenta: the projected 3-D bounding box of the model, the outline of the projected
 /// mesh, and the model's x/y/z axes (red/green/blue, half the smallest box side long).
-/// Beside it: the attention map (aerosol/attention/<im>.exr, 0–1) as a heat map when it
-/// exists, else the frame's depth (near = bright, no reading = black).
+/// A legend names the colours; each instance is labelled with its object's name and
+/// its ADD(-S) error (mm and share of the diameter, as `eval` scores it on all model
+/// vertices), correct or wrong at --threshold × diameter, or "no estimate". Beside it:
+/// the attention map (aerosol/attention/<im>.exr, 0–1) as a heat map when it exists,
+/// else the frame's depth (near = bright, no reading = black), with its colour bar.
 ///
 /// The RGB is that of the condition the predictions are for: --condition, else the
 /// `condition` of the predictions' sidecar (<file>.json), else aerosol. Frames without
@@ -56,6 +62,13 @@ pub struct Args {
     /// Downscale factor of the written image.
     #[arg(long, default_value_t = 1, value_parser = super::range::at_least_u32(1))]
     scale: u32,
+    /// An estimate is labelled correct when its ADD(-S) error is below this fraction of
+    /// the object's diameter (as `eval --threshold`).
+    #[arg(long, default_value_t = 0.1, value_parser = super::range::positive)]
+    threshold: f64,
+    /// Draw the poses only: no legend, labels or colour bar.
+    #[arg(long)]
+    plain: bool,
     /// Replace rotations that are not orthonormal, estimated or ground truth, by the
     /// nearest rotation (with a warning) instead of refusing the file.
     #[arg(long)]
@@ -211,6 +224,10 @@ struct Inputs<'a> {
     gt: BTreeMap<u32, BTreeMap<u32, Vec<GtEntry>>>,
     estimates: BTreeMap<(u32, u32), Vec<&'a Estimate>>,
     meshes: BTreeMap<u32, Mesh>,
+    /// Per object: name, diameter, metric and the points that score it.
+    scorers: BTreeMap<u32, ObjectModel>,
+    threshold: f64,
+    plain: bool,
     objects: Option<Vec<u32>>,
     condition: Condition,
     explicit_condition: bool,
@@ -273,6 +290,51 @@ fn render_frame(inp: &Inputs<'_>, f: &FrameRef, ui: &Ui) -> anyhow::Result<(RgbI
         }
     }
     let n_gt = overlays.len();
+    // (anchor in full-resolution pixels, label lines) per drawn instance
+    let mut labels: Vec<((f64, f64), annotate::Lines)> = Vec::new();
+    let name = |obj: u32| {
+        inp.scorers
+            .get(&obj)
+            .map_or_else(|| format!("object {obj}"), |m| m.name.clone())
+    };
+    if gt.is_empty() {
+        for e in best.iter().flatten() {
+            if let Some(a) = inp
+                .meshes
+                .get(&e.obj_id)
+                .and_then(|m| draw::label_anchor(&k, &e.pose, m))
+            {
+                let v = Verdict::Unscored { score: e.score };
+                labels.push((a, draw::verdict_lines(&name(e.obj_id), &v)));
+            }
+        }
+    } else {
+        for (g, e) in gt.iter().zip(&best) {
+            let Some(mesh) = inp.meshes.get(&g.obj_id) else {
+                continue;
+            };
+            let Some(a) = draw::label_anchor(&k, &g.pose(), mesh) else {
+                continue;
+            };
+            let v = match (e, inp.scorers.get(&g.obj_id)) {
+                (None, _) => Verdict::NoEstimate,
+                (Some(e), Some(m)) => {
+                    let error_mm = m.points.error(m.metric, &e.pose, &g.pose());
+                    Verdict::Scored {
+                        metric: match m.metric {
+                            Metric::Add => "ADD",
+                            Metric::Adds => "ADD-S",
+                        },
+                        error_mm,
+                        diameter_mm: m.diameter,
+                        correct: error_mm < inp.threshold * m.diameter,
+                    }
+                }
+                (Some(e), None) => Verdict::Unscored { score: e.score },
+            };
+            labels.push((a, draw::verdict_lines(&name(g.obj_id), &v)));
+        }
+    }
     for e in best.iter().flatten() {
         if let Some(mesh) = inp.meshes.get(&e.obj_id) {
             overlays.push(PoseOverlay {
@@ -289,15 +351,14 @@ fn render_frame(inp: &Inputs<'_>, f: &FrameRef, ui: &Ui) -> anyhow::Result<(RgbI
     };
     draw::draw_overlays(&mut img, &k, &overlays, &Style::default());
 
-    let (panel, panel_path) = if drawn.attention {
+    let (panel, panel_path, range) = if drawn.attention {
         let p = scene.attention_path(im);
-        (sheet::map_to_rgb(&exr::read_float_map(&p)?, 0.0, 1.0), p)
+        let map = exr::read_float_map(&p)?;
+        (sheet::map_to_rgb(&map, 0.0, 1.0), p, Some((0.0, 1.0)))
     } else {
         let p = scene.depth_path(cond, im);
-        (
-            draw::depth_panel(&png::read_depth(&p, f.camera.depth_scale)?),
-            p,
-        )
+        let (panel, range) = draw::depth_panel_ranged(&png::read_depth(&p, f.camera.depth_scale)?);
+        (panel, p, range)
     };
     if panel.size() != img.size() {
         return Err(Error::invalid(
@@ -312,12 +373,68 @@ fn render_frame(inp: &Inputs<'_>, f: &FrameRef, ui: &Ui) -> anyhow::Result<(RgbI
         )
         .into());
     }
-    let out = draw::side_by_side(&img, &panel);
-    let out = if inp.scale > 1 {
-        ra6d::image::downscale(&out, inp.scale)
-    } else {
-        out
+    let shrink = |i: RgbImage| {
+        if inp.scale > 1 {
+            ra6d::image::downscale(&i, inp.scale)
+        } else {
+            i
+        }
     };
+    for (_, lines) in &labels {
+        let text: Vec<&str> = lines.iter().map(|l| l.0.as_str()).collect();
+        ui.detail(format!(
+            "scene {} image {im}: {}",
+            scene.id,
+            text.join(": ")
+        ));
+    }
+    // text goes on after the downscale, so that it stays sharp at every --scale
+    let (mut img, panel) = (shrink(img), shrink(panel));
+    if inp.plain {
+        return Ok((draw::side_by_side(&img, &panel), drawn));
+    }
+    let px = (img.height() as u32 / 30).clamp(11, 20);
+    let s = inp.scale as f64;
+    let legend = annotate::legend(
+        &mut img,
+        &[
+            ("ground truth", draw::GT_COLOR),
+            ("estimate (highest score)", draw::ESTIMATE_COLOR),
+        ],
+        px,
+    );
+    let h = img.height() as i64;
+    let caption = format!("scene {}, image {im}, {cond} RGB", scene.id);
+    let caption = annotate::label(&mut img, 0, h, &[(caption, [255, 255, 255])], px);
+    // each label just above its instance's box, none covering another
+    let above = i64::from(px) * 3;
+    let items: Vec<_> = labels
+        .into_iter()
+        .map(|((u, v), lines)| (((u / s) as i64, (v / s) as i64 - above), lines))
+        .collect();
+    annotate::place_labels(&mut img, &items, px, &[legend, caption]);
+    let bar = match (drawn.attention, range) {
+        (true, _) => annotate::colour_bar(
+            panel.height(),
+            sheet::ramp,
+            0.0,
+            1.0,
+            false,
+            "attention",
+            px,
+        ),
+        (false, Some((near, far))) => annotate::colour_bar(
+            panel.height(),
+            sheet::ramp,
+            near,
+            far,
+            true,
+            &format!("{cond} depth (mm)"),
+            px,
+        ),
+        (false, None) => annotate::caption(80, panel.height(), "no depth", px),
+    };
+    let out = draw::side_by_side(&img, &annotate::beside(&panel, &bar));
     Ok((out, drawn))
 }
 
@@ -406,6 +523,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         }
     }
     let mut meshes = BTreeMap::new();
+    let mut scorers = BTreeMap::new();
     for id in needed {
         if !ds.models.contains_key(&id) {
             ui.warn(format!(
@@ -414,12 +532,31 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             ));
             continue;
         }
-        meshes.insert(id, mesh_io::load_mesh(&ds.mesh_path(id))?);
+        let mesh = mesh_io::load_mesh(&ds.mesh_path(id))?;
+        let info = &ds.models[&id];
+        scorers.insert(
+            id,
+            ObjectModel {
+                obj_id: id,
+                name: ds.object_name(id),
+                diameter: info.diameter,
+                metric: if info.is_symmetric() {
+                    Metric::Adds
+                } else {
+                    Metric::Add
+                },
+                points: ModelPoints::new(mesh.vertices.clone()),
+            },
+        );
+        meshes.insert(id, mesh);
     }
     let inputs = Inputs {
         gt,
         estimates,
         meshes,
+        scorers,
+        threshold: args.threshold,
+        plain: args.plain,
         objects,
         condition,
         explicit_condition,

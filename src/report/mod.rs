@@ -3,6 +3,7 @@
 //!
 //! Compute, then render: [`Table`] holds cells; [`Table::render`] formats them.
 
+pub mod annotate;
 pub mod plot;
 pub mod render;
 pub mod sheet;

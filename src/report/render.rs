@@ -420,6 +420,12 @@ pub fn best_estimates<'a>(
 /// A depth map as colour (near = bright, no reading = black), ranged over the 2nd–98th
 /// percentile of its valid values.
 pub fn depth_panel(depth: &DepthMap) -> RgbImage {
+    depth_panel_ranged(depth).0
+}
+
+/// [`depth_panel`] and the depth range of its colour map in mm (near, far), for its
+/// colour bar; `None` when the map has no reading.
+pub fn depth_panel_ranged(depth: &DepthMap) -> (RgbImage, Option<(f64, f64)>) {
     let mut valid: Vec<u16> = depth
         .raw
         .data()
@@ -428,32 +434,91 @@ pub fn depth_panel(depth: &DepthMap) -> RgbImage {
         .filter(|&d| d > 0)
         .collect();
     if valid.is_empty() {
-        return RgbImage::new(depth.size());
+        return (RgbImage::new(depth.size()), None);
     }
     valid.sort_unstable();
     let at = |q: f64| f64::from(valid[((valid.len() - 1) as f64 * q).round() as usize]);
     let lo = at(0.02);
     let hi = at(0.98).max(lo + 1.0);
-    super::sheet::depth_to_rgb(&depth.raw, lo, hi)
+    (
+        super::sheet::depth_to_rgb(&depth.raw, lo, hi),
+        Some((lo * depth.depth_scale, hi * depth.depth_scale)),
+    )
+}
+
+/// Text colour of a correct estimate (light green).
+pub const CORRECT_COLOR: [u8; 3] = [140, 255, 140];
+/// Text colour of a wrong estimate (light red).
+pub const WRONG_COLOR: [u8; 3] = [255, 120, 120];
+/// Text colour of a GT instance without an estimate (amber).
+pub const MISSING_COLOR: [u8; 3] = [255, 200, 60];
+
+/// How one drawn instance fared, for its label.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    /// Scored against its GT pose: the metric's name (`ADD`, `ADD-S`), the error and the
+    /// object's diameter (mm), and whether the error is below the threshold.
+    Scored {
+        /// `ADD` or `ADD-S`.
+        metric: &'static str,
+        /// The error (mm).
+        error_mm: f64,
+        /// The object's diameter (mm).
+        diameter_mm: f64,
+        /// Error below threshold × diameter.
+        correct: bool,
+    },
+    /// A GT instance that got no estimate (it counts as wrong).
+    NoEstimate,
+    /// An estimate without ground truth: its score.
+    Unscored {
+        /// The estimate's score.
+        score: f64,
+    },
+}
+
+/// The label of one instance: its object's name, then the verdict (coloured).
+pub fn verdict_lines(name: &str, verdict: &Verdict) -> super::annotate::Lines {
+    let second = match verdict {
+        Verdict::Scored {
+            metric,
+            error_mm,
+            diameter_mm,
+            correct,
+        } => (
+            format!(
+                "{metric} {error_mm:.1} mm = {:.2} d, {}",
+                error_mm / diameter_mm.max(1e-9),
+                if *correct { "correct" } else { "wrong" }
+            ),
+            if *correct { CORRECT_COLOR } else { WRONG_COLOR },
+        ),
+        Verdict::NoEstimate => ("no estimate".to_string(), MISSING_COLOR),
+        Verdict::Unscored { score } => (format!("score {score:.3}, no GT"), [255, 255, 255]),
+    };
+    vec![(name.to_string(), [255, 255, 255]), second]
+}
+
+/// Where an instance's label goes: the top-left corner of its posed model's projected
+/// 3-D box (image coordinates), `None` when the box is behind the camera.
+pub fn label_anchor(k: &Intrinsics, pose: &Pose, mesh: &Mesh) -> Option<(f64, f64)> {
+    let bb = mesh.aabb()?;
+    let pts: Vec<(f64, f64)> = box_corners(&bb)
+        .iter()
+        .filter_map(|c| project_point(k, pose, c))
+        .collect();
+    if pts.is_empty() {
+        return None;
+    }
+    let u = pts.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
+    let v = pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    Some((u, v))
 }
 
 /// `left` and `right` side by side, no gap: width the sum of theirs, height the larger,
 /// black where the shorter one leaves room.
 pub fn side_by_side(left: &RgbImage, right: &RgbImage) -> RgbImage {
-    let size = ImageSize::new(
-        left.width() + right.width(),
-        left.height().max(right.height()),
-    );
-    let mut out = RgbImage::new(size);
-    for (img, x0) in [(left, 0), (right, left.width())] {
-        let w = img.width() * 3;
-        for v in 0..img.height() {
-            let row = &img.data()[v * w..(v + 1) * w];
-            let start = (v * size.width + x0) * 3;
-            out.data_mut()[start..start + w].copy_from_slice(row);
-        }
-    }
-    out
+    super::annotate::beside_on(left, right, 0)
 }
 
 #[cfg(test)]

@@ -77,6 +77,86 @@ pub fn tile(rows: &[Vec<RgbImage>], gap: usize) -> RgbImage {
     out
 }
 
+/// A sheet with column headers above and a label left of each row. `rows[r][c]` is
+/// the tile of row r, column c, or `None` where that file does not exist (a grey tile
+/// marked "missing"), so that every column means the same thing in every row. Tiles
+/// must share one size; `gap` px of white between them.
+pub fn labelled_sheet(
+    headers: &[String],
+    row_labels: &[String],
+    rows: &[Vec<Option<RgbImage>>],
+    gap: usize,
+    px: u32,
+) -> RgbImage {
+    use super::annotate;
+    let (tw, th) = rows
+        .iter()
+        .flatten()
+        .flatten()
+        .next()
+        .map_or((1, 1), |t| (t.width(), t.height()));
+    let missing = {
+        let mut m = RgbImage::filled(ImageSize::new(tw, th), 200);
+        let (w, h) = annotate::text_size("missing", px);
+        annotate::draw_text(
+            &mut m,
+            (tw as i32 - w as i32) / 2,
+            (th as i32 - h as i32) / 2,
+            "missing",
+            px,
+            [90, 90, 90],
+        );
+        m
+    };
+    let filled: Vec<Vec<RgbImage>> = rows
+        .iter()
+        .map(|r| {
+            (0..headers.len())
+                .map(|c| {
+                    r.get(c)
+                        .cloned()
+                        .flatten()
+                        .unwrap_or_else(|| missing.clone())
+                })
+                .collect()
+        })
+        .collect();
+    let grid = tile(&filled, gap);
+    let label_w = row_labels
+        .iter()
+        .flat_map(|l| l.lines())
+        .map(|l| annotate::text_size(l, px).0 as usize)
+        .max()
+        .unwrap_or(0)
+        + 2 * gap
+        + 4;
+    let header_h = px as usize * 2;
+    let size = ImageSize::new(label_w + grid.width(), header_h + grid.height());
+    let mut out = RgbImage::filled(size, 255);
+    annotate::blit(&mut out, &grid, label_w, header_h);
+    for (c, h) in headers.iter().enumerate() {
+        let cap = annotate::caption(tw, header_h, h, px);
+        annotate::blit(&mut out, &cap, label_w + gap + c * (tw + gap), 0);
+    }
+    for (r, l) in row_labels.iter().enumerate() {
+        let y0 = header_h + gap + r * (th + gap) + th / 2;
+        let lines: Vec<&str> = l.lines().collect();
+        let line_h = px as usize + 2;
+        let top = y0.saturating_sub(lines.len() * line_h / 2);
+        for (i, line) in lines.iter().enumerate() {
+            annotate::draw_text(
+                &mut out,
+                gap as i32,
+                (top + i * line_h) as i32,
+                line,
+                px,
+                annotate::INK,
+            );
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -90,5 +170,40 @@ mod tests {
         assert_eq!(s.size(), ImageSize::new(2 * 4 + 3, 2 * 2 + 3));
         assert_eq!(s.pixel(0, 0), &[255, 255, 255]);
         assert_eq!(s.pixel(1, 1), &[10, 10, 10]);
+    }
+
+    #[test]
+    fn labelled_sheet_keeps_its_columns_and_marks_missing_tiles() {
+        let a = RgbImage::filled(ImageSize::new(60, 40), 10);
+        let headers = vec!["clean RGB".to_string(), "attention".to_string()];
+        let labels = vec![
+            "scene 1\nimage 0".to_string(),
+            "scene 2\nimage 0".to_string(),
+        ];
+        let rows = vec![vec![Some(a.clone()), Some(a.clone())], vec![Some(a), None]];
+        let s = labelled_sheet(&headers, &labels, &rows, 4, 12);
+        let header_h = 24;
+        let label_w = s.width() - (2 * 60 + 3 * 4);
+        assert!(label_w > 40, "room for the row labels: {label_w}");
+        assert_eq!(s.height(), header_h + 2 * 40 + 3 * 4);
+        // row 1, column 1 is the grey "missing" tile; row 0, column 1 the image
+        let (x1, y0, y1) = (
+            label_w + 4 + 64 + 2,
+            header_h + 4 + 2,
+            header_h + 4 + 44 + 2,
+        );
+        assert_eq!(s.pixel(x1, y0), &[10, 10, 10]);
+        assert_eq!(s.pixel(x1, y1), &[200, 200, 200]);
+        // the header has ink above each column, the label column ink beside each row
+        let ink = |x0: usize, x1: usize, y0: usize, y1: usize| {
+            (y0..y1)
+                .flat_map(|v| (x0..x1).map(move |u| (u, v)))
+                .filter(|&(u, v)| s.pixel(u, v)[0] < 128)
+                .count()
+        };
+        assert!(ink(label_w, label_w + 64, 0, header_h) > 20);
+        assert!(ink(label_w + 64, label_w + 128, 0, header_h) > 20);
+        assert!(ink(0, label_w, header_h, header_h + 44) > 20);
+        assert!(ink(0, label_w, header_h + 44, s.height()) > 20);
     }
 }

@@ -29,21 +29,31 @@ fn count_in(img: &RgbImage, c: [u8; 3], (u0, v0, u1, v1): (i64, i64, i64, i64)) 
     n
 }
 
-#[test]
-fn sample_data_one_png_per_scene_with_gt_and_estimates() {
+/// `ra6d [extra] render` of sample_data's predictions `file` into `out`; exit 0.
+fn render_sample_data(file: &str, out: &Path, extra: &[&str]) -> crate::util::Out {
     let ds_dir = sample_data();
-    let out = tempfile::tempdir().unwrap();
-    let pred = ds_dir.join("predictions/gt-noise-small.csv");
-    let r = ra6d(&[
-        "render",
+    let pred = ds_dir.join("predictions").join(file);
+    let mut args: Vec<&str> = extra.iter().copied().filter(|a| *a == "-v").collect();
+    args.push("render");
+    args.extend(extra.iter().copied().filter(|a| *a != "-v"));
+    args.extend([
         "--dataset",
         s(&ds_dir),
         "--predictions",
         s(&pred),
         "--out",
-        s(out.path()),
+        s(out),
     ]);
+    let r = ra6d(&args);
     r.expect_code(0);
+    r
+}
+
+#[test]
+fn sample_data_one_png_per_scene_with_gt_and_estimates() {
+    let ds_dir = sample_data();
+    let out = tempfile::tempdir().unwrap();
+    let r = render_sample_data("gt-noise-small.csv", out.path(), &["--plain"]);
     let ds = ra6d::dataset::Dataset::open(&ds_dir).unwrap();
     let scenes = ds.scenes("test").unwrap();
     assert_eq!(scenes.len(), 4);
@@ -106,6 +116,106 @@ fn sample_data_one_png_per_scene_with_gt_and_estimates() {
         assert_eq!(count_in(&img, GT_COLOR, right), 0);
         assert_eq!(count_in(&img, ESTIMATE_COLOR, right), 0);
     }
+}
+
+/// The default picture explains itself: a legend with the two pose colours, a colour
+/// bar beside the side panel, and per instance its name and the error `eval` gives it
+/// (the same numbers, on all model vertices), or "no estimate".
+#[test]
+fn labels_carry_the_errors_eval_scores() {
+    let ds_dir = sample_data();
+    let out = tempfile::tempdir().unwrap();
+    let pred = ds_dir.join("predictions/gt-noise-large.csv");
+    let r = render_sample_data("gt-noise-large.csv", out.path(), &["-v"]);
+    let errors = out.path().join("errors.csv");
+    ra6d(&[
+        "eval",
+        "--dataset",
+        s(&ds_dir),
+        "--predictions",
+        s(&pred),
+        "--errors",
+        s(&errors),
+    ])
+    .expect_code(0);
+    let ds = ra6d::dataset::Dataset::open(&ds_dir).unwrap();
+    let csv = std::fs::read_to_string(&errors).unwrap();
+    let mut rows = std::collections::BTreeMap::new();
+    for line in csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let key = (
+            f[0].to_string(),
+            f[1].to_string(),
+            f[2].parse::<u32>().unwrap(),
+        );
+        rows.insert(key, (f[6].parse::<f64>().ok(), f[8] == "true"));
+    }
+    // "scene 16 image 0: cat: ADD 29.5 mm = 0.19 d, wrong"
+    let mut scored = 0;
+    let mut missing = 0;
+    for line in r
+        .stderr
+        .lines()
+        .filter(|l| l.contains(" mm = ") || l.ends_with(": no estimate"))
+    {
+        let rest = line.trim_start_matches("scene ");
+        let (scene, rest) = rest.split_once(" image ").unwrap();
+        let (im, rest) = rest.split_once(": ").unwrap();
+        let (name, verdict) = rest.split_once(": ").unwrap();
+        let obj = ds.resolve_objects(name).unwrap()[0];
+        let (error, correct) = rows[&(scene.to_string(), im.to_string(), obj)];
+        if verdict == "no estimate" {
+            assert_eq!(error, None, "{line}");
+            missing += 1;
+            continue;
+        }
+        let mm: f64 = verdict.split(' ').nth(1).unwrap().parse().unwrap();
+        let error = error.unwrap();
+        assert!(
+            (mm - error).abs() <= 0.05 + 1e-9,
+            "{line}: eval says {error}"
+        );
+        assert_eq!(verdict.ends_with(", correct"), correct, "{line}");
+        assert!(verdict.starts_with("ADD"), "{line}");
+        scored += 1;
+    }
+    assert_eq!(
+        scored + missing,
+        rows.len(),
+        "every GT instance labelled: {}",
+        r.stderr
+    );
+    assert!(
+        scored > 0 && missing > 0,
+        "{scored} scored, {missing} without an estimate"
+    );
+
+    let scene = &ds.scenes("test").unwrap()[0];
+    let img = png::read_rgb(&out.path().join(format!("{:06}_000000.png", scene.id))).unwrap();
+    let frame = png::read_rgb(&scene.rgb_path(ra6d::dataset::Condition::Aerosol, 0)).unwrap();
+    assert_eq!(img.height(), frame.height());
+    assert!(
+        img.width() > 2 * frame.width(),
+        "a colour bar beside the panel"
+    );
+    // the legend's swatches in the top-left corner
+    assert!(count_in(&img, GT_COLOR, (0, 0, 40, 60)) > 20);
+    assert!(count_in(&img, ESTIMATE_COLOR, (0, 0, 40, 60)) > 20);
+    // the colour bar: the ramp's ends in one column right of the panel
+    let bar: Vec<[u8; 3]> = (0..img.height())
+        .map(|v| {
+            let p = img.pixel(2 * frame.width() + 12, v);
+            [p[0], p[1], p[2]]
+        })
+        .collect();
+    assert!(
+        bar.contains(&ra6d::report::sheet::ramp(0.0)),
+        "far end of the bar"
+    );
+    assert!(
+        bar.contains(&ra6d::report::sheet::ramp(1.0)),
+        "near end of the bar"
+    );
 }
 
 /// A cube of side 2 at z = 10 in front of fx = fy = 100, cx = cy = 50: the front face
@@ -208,6 +318,7 @@ fn attention_panel_and_frames_without_estimates() {
     let r = ra6d(&[
         "-v",
         "render",
+        "--plain",
         "--dataset",
         s(t.path()),
         "--predictions",
@@ -241,6 +352,7 @@ fn attention_panel_and_frames_without_estimates() {
     let r = ra6d(&[
         "-q",
         "render",
+        "--plain",
         "--dataset",
         s(t.path()),
         "--predictions",
@@ -314,4 +426,60 @@ fn bad_input_exits_2_naming_the_file() {
         &["--predictions", s(&bad)],
         &["bad.csv", "line 2, column R"],
     );
+}
+
+/// `ra6d sheet`: the same columns in every row, whatever is on disk. The tiny dataset
+/// has no attention maps; one frame gets one, and its column appears with a grey
+/// "missing" tile in the rows of the other frames, and a colour bar per map at the right.
+#[test]
+fn sheet_columns_stay_the_same_whatever_is_on_disk() {
+    let t = sample_copy();
+    let ds = ra6d::dataset::Dataset::open(t.path()).unwrap();
+    let scenes = ds.scenes("test").unwrap();
+    let out = t.path().join("sheet.png");
+    let args = [
+        "-q",
+        "sheet",
+        "--dataset",
+        s(t.path()),
+        "--scale",
+        "1",
+        "--out",
+        s(&out),
+    ];
+    ra6d(&args).expect_code(0);
+    let without = png::read_rgb(&out).unwrap();
+    ra6d::io::exr::write_float_map(
+        &scenes[1].attention_path(0),
+        &FloatMap::filled(ImageSize::new(160, 120), 1.0),
+    )
+    .unwrap();
+    ra6d(&args).expect_code(0);
+    let with = png::read_rgb(&out).unwrap();
+    // one more column of 160 px (+ a 4 px gap) and one more colour bar
+    assert_eq!(with.height(), without.height());
+    assert!(
+        with.width() > without.width() + 164,
+        "{} vs {}",
+        with.width(),
+        without.width()
+    );
+    // the heat map of ones in scene 2's row, grey "missing" tiles in the other rows
+    let ones = ra6d::report::sheet::ramp(1.0);
+    assert!(
+        count_in(
+            &with,
+            ones,
+            (0, 0, with.width() as i64, with.height() as i64)
+        ) >= 160 * 120
+    );
+    let grey = |img: &RgbImage| {
+        count_in(
+            img,
+            [200, 200, 200],
+            (0, 0, img.width() as i64, img.height() as i64),
+        )
+    };
+    // (anti-aliased text leaves a few grey pixels in both)
+    assert!(grey(&with) > grey(&without) + 160 * 100);
 }
