@@ -186,12 +186,9 @@ fn select_frames(
 
 /// The condition to draw on: the flag, else the sidecar's, else aerosol.
 fn choose_condition(args: &Args, ui: &Ui) -> anyhow::Result<(Condition, bool)> {
-    let meta = results::read_sidecar(&args.predictions)?;
-    let sidecar = meta
-        .as_ref()
-        .and_then(|m| m.get("condition"))
-        .and_then(|v| v.as_str())
-        .map(|s| s.to_ascii_lowercase());
+    let sidecar = results::Sidecar::read(&args.predictions)?
+        .map(|m| m.condition.to_ascii_lowercase())
+        .filter(|c| !c.is_empty());
     let from_sidecar = match sidecar.as_deref() {
         Some("aerosol") => Some(Condition::Aerosol),
         Some("clean") => Some(Condition::Clean),
