@@ -18,6 +18,7 @@ pub mod agp;
 pub mod attention;
 pub mod batch;
 pub mod camera;
+pub mod completion;
 pub mod composite;
 pub mod correlate;
 pub mod dataset;

@@ -7,6 +7,8 @@ mod util;
 
 #[path = "suite/bad_input.rs"]
 mod bad_input;
+#[path = "suite/completion.rs"]
+mod completion;
 #[path = "suite/eval.rs"]
 mod eval;
 #[path = "suite/fog.rs"]

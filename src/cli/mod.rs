@@ -2,6 +2,7 @@
 //! bars and output helpers. Data goes to stdout; logs, warnings and progress to stderr.
 
 mod agp;
+mod complete_depth;
 mod composite;
 mod correlate;
 mod dehaze;
@@ -76,6 +77,8 @@ enum Command {
     Sheet(sheet::Args),
     /// Restored images and attention maps (network, DCP, CAP or the pair target).
     Dehaze(dehaze::Args),
+    /// Complete the aerosol depth (IP-Basic, or a fill guided by the restored RGB).
+    CompleteDepth(complete_depth::Args),
     /// FFB6D's farthest-point keypoints of every object (models/keypoints.json).
     Keypoints(keypoints::Args),
     /// Train the pose network: a teacher on clean frames, or a student distilled from it.
@@ -228,6 +231,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         Command::Composite(a) => composite::run(a, ui),
         Command::Sheet(a) => sheet::run(a, ui),
         Command::Dehaze(a) => dehaze::run(a, ui),
+        Command::CompleteDepth(a) => complete_depth::run(a, ui),
         Command::Train(a) => train::run(a, ui),
         Command::Infer(a) => infer::run(a, ui),
         Command::TrainDehaze(a) => train_dehaze::run(a, ui),

@@ -11,6 +11,11 @@ use std::path::PathBuf;
 /// PSNR (dB, RGB) and SSIM (luminance, 11×11 Gaussian σ 1.5) of `aerosol/restored/` — or
 /// of the raw aerosol RGB with --images aerosol (the no-dehaze baseline) — against the
 /// clean RGB, per object and over all frames of a split.
+///
+/// With --depth, the depth instead: `completed` (`aerosol/completed/` from `ra6d
+/// complete-depth`) or the raw `aerosol` depth against the clean depth, over the clean
+/// depth's valid pixels: coverage (share with a value), MAE and RMSE in mm over the
+/// covered pixels, and the share within 10 mm (a hole counts as outside).
 #[derive(Debug, clap::Args)]
 #[command(long_about)]
 pub struct Args {
@@ -23,9 +28,18 @@ pub struct Args {
     /// Which images to score.
     #[arg(long, value_enum, default_value_t = Images::Restored)]
     images: Images,
+    /// Score depth maps instead of images.
+    #[arg(long, value_enum)]
+    depth: Option<DepthArg>,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, clap::ValueEnum)]
+enum DepthArg {
+    Completed,
+    Aerosol,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, clap::ValueEnum)]
@@ -46,6 +60,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         &args.split,
         "quality compares each restored or aerosol frame with its clean twin",
     )?;
+    if let Some(which) = args.depth {
+        return run_depth(&ds, &args, which, ui);
+    }
     let jobs: Vec<_> = ds
         .frames(&args.split, &[])?
         .into_iter()
@@ -138,6 +155,131 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
                         Cell::from(v.len().to_string()),
                         Cell::from(format!("{:.2}", mean(v, 0))),
                         Cell::from(format!("{:.4}", mean(v, 1))),
+                    ]
+                })
+                .collect(),
+        }
+        .render(TableFormat::Text),
+    };
+    super::print_stdout(&text)?;
+    Ok(Status::Ok)
+}
+
+/// `quality --depth`: completed or raw aerosol depth against the clean depth.
+fn run_depth(ds: &Dataset, args: &Args, which: DepthArg, ui: Ui) -> anyhow::Result<Status> {
+    use ra6d::completion::DepthError;
+    use ra6d::dataset::provenance::{distinct, summary, Derived};
+    let jobs: Vec<_> = ds
+        .frames(&args.split, &[])?
+        .into_iter()
+        .filter_map(|f| f.objects.first().copied().map(|o| (f, o)))
+        .collect();
+    let made_by = if which == DepthArg::Completed {
+        let (line, json) = summary(
+            &distinct(jobs.iter().map(|j| &j.0.scene)),
+            Derived::Completed,
+        )?;
+        ui.info(line);
+        json
+    } else {
+        serde_json::Value::Null
+    };
+    let bar = ui.progress();
+    ra6d::progress::Progress::start(&bar, jobs.len() as u64, "frames");
+    let scores: Vec<anyhow::Result<(u32, DepthError)>> = jobs
+        .par_iter()
+        .map(|(f, obj)| {
+            let scale = f.camera.depth_scale;
+            let clean = png::read_depth(&f.scene.depth_path(Condition::Clean, f.im_id), scale)?;
+            let path = match which {
+                DepthArg::Completed => f.scene.completed_path(f.im_id),
+                DepthArg::Aerosol => f.scene.depth_path(Condition::Aerosol, f.im_id),
+            };
+            if !path.exists() {
+                anyhow::bail!(
+                    "{}: missing (run `ra6d complete-depth` first, or pass --depth aerosol)",
+                    path.display()
+                );
+            }
+            let got = png::read_depth(&path, scale)?;
+            if got.size() != clean.size() {
+                anyhow::bail!(
+                    "{}: size {} differs from the clean depth ({})",
+                    path.display(),
+                    got.size(),
+                    clean.size()
+                );
+            }
+            ra6d::progress::Progress::inc(&bar, 1);
+            Ok((*obj, DepthError::of(&got, &clean)))
+        })
+        .collect();
+    ra6d::progress::Progress::finish(&bar);
+    let scores: Vec<(u32, DepthError)> = scores.into_iter().collect::<anyhow::Result<_>>()?;
+    let mut groups: Vec<(String, usize, DepthError)> = Vec::new();
+    let sum = |keep: &dyn Fn(u32) -> bool| {
+        let mut e = DepthError::default();
+        let mut n = 0;
+        for (o, s) in &scores {
+            if keep(*o) {
+                e.add(s);
+                n += 1;
+            }
+        }
+        (n, e)
+    };
+    for id in ds.models.keys() {
+        let (n, e) = sum(&|o| o == *id);
+        if n > 0 {
+            groups.push((ds.object_name(*id), n, e));
+        }
+    }
+    let (n, e) = sum(&|_| true);
+    groups.push(("all".into(), n, e));
+    let depth_name = format!("{which:?}").to_lowercase();
+    let text = match args.format {
+        Format::Json => {
+            let rows: Vec<serde_json::Value> = groups
+                .iter()
+                .map(|(name, n, e)| {
+                    serde_json::json!({"object": name, "frames": n, "pixels": e.pixels,
+                        "coverage": e.coverage(), "mae_mm": e.mae(), "rmse_mm": e.rmse(),
+                        "within_10mm": e.within_10mm_share()})
+                })
+                .collect();
+            serde_json::to_string_pretty(&serde_json::json!({"schema_version": 1,
+                "depth": depth_name, "completed_by": made_by, "rows": rows}))?
+                + "\n"
+        }
+        Format::Table => Table {
+            header: [
+                "object",
+                "frames",
+                "coverage",
+                "mae_mm",
+                "rmse_mm",
+                "within_10mm",
+            ]
+            .map(String::from)
+            .to_vec(),
+            align: vec![
+                Align::Left,
+                Align::Right,
+                Align::Right,
+                Align::Right,
+                Align::Right,
+                Align::Right,
+            ],
+            rows: groups
+                .iter()
+                .map(|(name, n, e)| {
+                    vec![
+                        Cell::from(name.as_str()),
+                        Cell::from(n.to_string()),
+                        Cell::from(format!("{:.4}", e.coverage())),
+                        Cell::from(format!("{:.2}", e.mae())),
+                        Cell::from(format!("{:.2}", e.rmse())),
+                        Cell::from(format!("{:.4}", e.within_10mm_share())),
                     ]
                 })
                 .collect(),

@@ -165,6 +165,13 @@ impl Scene {
             .join(format!("{im_id:06}.exr"))
     }
 
+    /// The completed aerosol depth of `im_id` (derived, `ra6d complete-depth`).
+    pub fn completed_path(&self, im_id: u32) -> PathBuf {
+        self.half(Condition::Aerosol)
+            .join("completed")
+            .join(format!("{im_id:06}.png"))
+    }
+
     /// The restored (dehazed) colour frame of `im_id` (derived, aerosol half).
     pub fn restored_path(&self, im_id: u32) -> PathBuf {
         self.half(Condition::Aerosol)

@@ -1,5 +1,5 @@
 //! Who made a scene's derived maps (`aerosol/restored/`, `aerosol/attention/`,
-//! `aerosol/agp/`): one record per folder in `<scene>/.ra6d/<folder>.json`, written
+//! `aerosol/agp/`, `aerosol/completed/`): one record per folder in `<scene>/.ra6d/<folder>.json`, written
 //! before the first frame, so that a later run with another method is refused (unless
 //! forced) instead of silently keeping the other method's maps, and every consumer can
 //! say whose maps it used.
@@ -22,6 +22,8 @@ pub enum Derived {
     Attention,
     /// `aerosol/agp/` (attention-guided point clouds).
     Agp,
+    /// `aerosol/completed/` (completed depth, `ra6d complete-depth`).
+    Completed,
 }
 
 impl Derived {
@@ -31,6 +33,7 @@ impl Derived {
             Derived::Restored => "restored",
             Derived::Attention => "attention",
             Derived::Agp => "agp",
+            Derived::Completed => "completed",
         }
     }
 
@@ -40,6 +43,7 @@ impl Derived {
             Derived::Restored => scene.restored_path(0),
             Derived::Attention => scene.attention_path(0),
             Derived::Agp => scene.agp_path(0),
+            Derived::Completed => scene.completed_path(0),
         }
         .parent()
         .map(Path::to_path_buf)
