@@ -65,6 +65,17 @@ pub struct PoseNetConfig {
     /// index pyramids: a step costs a fraction of the fused network's.
     #[serde(default)]
     pub dense: bool,
+    /// The per-point offset and coordinate heads' outputs are multiplied by this before
+    /// use (metres = `head_scale` × head output): with 0.1 the heads work in decimetres,
+    /// so that one Adam step moves a prediction by a tenth as much. On the 8-frame
+    /// learnability probe it cut the centre loss ~8× and the keypoint and coordinate
+    /// losses by 15–20 % (docs/results.md). 1 in models made before it.
+    #[serde(default = "unit_scale")]
+    pub head_scale: f64,
+}
+
+fn unit_scale() -> f64 {
+    1.0
 }
 
 /// The second stage's crop: side = `scale` × the object's projected diameter around its
@@ -128,6 +139,7 @@ impl PoseNetConfig {
             pixel_heads: false,
             coord_head: false,
             dense: false,
+            head_scale: 1.0,
         }
     }
 
@@ -143,6 +155,7 @@ impl PoseNetConfig {
             pixel_heads: false,
             coord_head: true,
             dense: false,
+            head_scale: 0.1,
             ..Self::localiser()
         }
     }
@@ -188,6 +201,7 @@ impl PoseNetConfig {
             pixel_heads: true,
             coord_head: false,
             dense: false,
+            head_scale: 1.0,
         }
     }
 
@@ -212,6 +226,7 @@ impl PoseNetConfig {
             pixel_heads: false,
             coord_head: false,
             dense: false,
+            head_scale: 1.0,
         }
     }
 

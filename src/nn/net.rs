@@ -416,6 +416,7 @@ pub struct PoseNet {
     coord: Option<Head>,
     knn: usize,
     offset_skip: bool,
+    head_scale: f64,
     dense: bool,
 }
 
@@ -506,6 +507,7 @@ impl PoseNet {
                 .then(|| Head::new(head_in, cfg.head_width, 3, dev)),
             knn: cfg.knn,
             offset_skip: cfg.offset_skip,
+            head_scale: cfg.head_scale,
             dense: cfg.dense,
         }
     }
@@ -621,8 +623,9 @@ impl PoseNet {
             (Some(s), Some(c)) => Some((s.forward(rgb.clone()), c.forward(rgb))),
             _ => None,
         };
-        let mut kp = self.kp.forward(emb.clone());
-        let mut ctr = self.ctr.forward(emb.clone());
+        let sc = self.head_scale;
+        let mut kp = self.kp.forward(emb.clone()) * sc;
+        let mut ctr = self.ctr.forward(emb.clone()) * sc;
         if self.offset_skip {
             let xyz = x.feats.clone().narrow(1, 0, 3);
             let n_kp = kp.dims()[1] / 3;
@@ -630,7 +633,7 @@ impl PoseNet {
             ctr = ctr - xyz;
         }
         NetOutput {
-            coord: self.coord.as_ref().map(|h| h.forward(emb.clone())),
+            coord: self.coord.as_ref().map(|h| h.forward(emb.clone()) * sc),
             seg: self.seg.forward(emb),
             kp,
             ctr,

@@ -787,3 +787,51 @@ fn dense_heads_train_and_exact_pixel_offsets_vote_the_centre() {
     }
     assert!(last < 0.5 * first, "dense loss {first} → {last}");
 }
+
+/// `head_scale` multiplies the offset and coordinate heads' outputs (the weights the
+/// same), and a config written before it reads as 1.
+#[test]
+fn head_scale_multiplies_the_offset_heads_and_defaults_to_one() {
+    let dev = Device::flex();
+    dev.seed(7);
+    let cfg = PoseNetConfig {
+        coord_head: true,
+        ..PoseNetConfig::tiny()
+    };
+    let net = PoseNet::new(&cfg, 9, 2, &dev);
+    let scaled = PoseNet::new(
+        &PoseNetConfig {
+            head_scale: 0.1,
+            ..cfg.clone()
+        },
+        9,
+        2,
+        &dev,
+    )
+    .load_record(net.clone().into_record());
+    let (s, _) = sample(3, false);
+    let v = |t: Tensor<2>| -> Vec<f32> { t.into_data().convert::<f32>().try_into_vec().unwrap() };
+    let (a, b) = (
+        net.forward(&data::batch(&[&s], &dev)),
+        scaled.forward(&data::batch(&[&s], &dev)),
+    );
+    assert_eq!(v(a.seg), v(b.seg), "segmentation is not scaled");
+    for (x, y) in [
+        (v(a.kp), v(b.kp)),
+        (v(a.ctr), v(b.ctr)),
+        (v(a.coord.unwrap()), v(b.coord.unwrap())),
+    ] {
+        assert_eq!(x.len(), y.len());
+        for (p, q) in x.iter().zip(&y) {
+            assert!(
+                (p * 0.1 - q).abs() <= 1e-6 * p.abs().max(1.0),
+                "{p} × 0.1 ≠ {q}"
+            );
+        }
+    }
+    let mut old = serde_json::to_value(&cfg).unwrap();
+    old.as_object_mut().unwrap().remove("head_scale");
+    let back: PoseNetConfig = serde_json::from_value(old).unwrap();
+    assert_eq!(back.head_scale, 1.0);
+    assert_eq!(PoseNetConfig::cpu().head_scale, 0.1);
+}
