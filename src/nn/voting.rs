@@ -18,8 +18,10 @@ use nalgebra::{Matrix3, Vector3};
 
 /// Largest number of seeds [`mean_shift`] moves. With more input points than this, an
 /// evenly strided, deterministic subset of the points is used as seeds (all points are
-/// still the data the kernel averages).
-pub const MAX_SEEDS: usize = 300;
+/// still the data the kernel averages). 64 since session 7 (300 before): on 120 frames at
+/// GT centres the poses moved by at most 0.003 mm and every accuracy figure stayed the
+/// same to the digit, while voting took 19 instead of 48 ms a frame.
+pub const MAX_SEEDS: usize = 64;
 
 /// Parameters of the Gaussian-kernel mean shift in [`mean_shift`].
 #[derive(Debug, Clone, Copy, PartialEq)]
