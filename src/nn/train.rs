@@ -607,7 +607,11 @@ pub fn train(
     let mut resumed_optim = None;
     let mut net = if opts.resume && opts.out.join("config.json").exists() {
         let (prev, n) = model::load(&opts.out, &ad)?;
-        if prev.net != cfg
+        // a checkpoint made before `head_scale` (1) goes on with its own scale, though
+        // the preset's is now 0.1
+        let mut want = cfg.clone();
+        want.head_scale = prev.net.head_scale;
+        if prev.net != want
             || prev.objects != objects_ids
             || prev.in_dim != in_dim
             || prev.train.role != tc.role
@@ -618,6 +622,7 @@ pub fn train(
                 "--resume: the checkpoint is of another network, role or object set",
             ));
         }
+        info.net = prev.net.clone();
         info.epochs_done = prev.epochs_done;
         info.history = prev.history;
         info.precise_bn = prev.precise_bn;
