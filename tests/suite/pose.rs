@@ -519,3 +519,50 @@ fn composites_keep_the_pose_and_annotate_every_target() {
     ])
     .expect_code(2);
 }
+
+/// A checkpoint whose head scale is not the preset's (made before `head_scale`, when it
+/// was 1) resumes with its own scale; any other difference is still refused.
+#[test]
+fn resume_keeps_the_checkpoints_head_scale() {
+    let d = data_copy();
+    let out = d.path().join("m/resumed");
+    let train = |epochs: &str, resume: bool| {
+        let mut a = vec![
+            "train",
+            "--dataset",
+            s(d.path()),
+            "--preset",
+            "tiny-crop",
+            "--batch",
+            "2",
+            "--role",
+            "teacher",
+            "--epochs",
+            epochs,
+            "--out",
+            s(&out),
+        ];
+        if resume {
+            a.push("--resume");
+        }
+        ra6d(&a)
+    };
+    train("1", false).expect_code(0);
+    let cfg_path = out.join("config.json");
+    let mut cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cfg_path).unwrap()).unwrap();
+    cfg["net"]["head_scale"] = serde_json::json!(0.5);
+    std::fs::write(&cfg_path, serde_json::to_string(&cfg).unwrap()).unwrap();
+    train("2", true).expect_code(0);
+    let after: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cfg_path).unwrap()).unwrap();
+    assert_eq!(after["net"]["head_scale"], 0.5);
+    assert_eq!(after["epochs_done"], 2);
+    // another head width is another network: refused, naming the checkpoint
+    let mut cfg = after.clone();
+    cfg["net"]["head_width"] = serde_json::json!(16);
+    std::fs::write(&cfg_path, serde_json::to_string(&cfg).unwrap()).unwrap();
+    let o = train("3", true);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    assert!(o.stderr.contains("config.json"), "{}", o.stderr);
+}
