@@ -62,20 +62,5 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         }
         ui.info(format!("built from {}", used.join("; ")));
     }
-    for e in &rep.failed {
-        eprintln!("error: {e}");
-    }
-    let secs = t0.elapsed().as_secs_f64();
-    ui.info(format!(
-        "{}: {} clouds written, {} kept, {} failed, in {secs:.1} s",
-        args.select.dataset.display(),
-        rep.done,
-        rep.kept,
-        rep.failed.len()
-    ));
-    if rep.failed.is_empty() {
-        Ok(Status::Ok)
-    } else {
-        anyhow::bail!("{} frame(s) failed", rep.failed.len())
-    }
+    super::finish_batch(ui, &args.select.dataset, "clouds written", &rep, t0)
 }

@@ -51,21 +51,11 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let bar = ui.progress();
     let t0 = std::time::Instant::now();
     let rep = complete_dataset(&ds, &cfg, &bar)?;
-    for e in &rep.failed {
-        eprintln!("error: {e}");
-    }
-    ui.info(format!(
-        "{}: {} depth maps completed ({}), {} kept, {} failed, in {:.1} s",
-        args.select.dataset.display(),
-        rep.done,
-        method.name(),
-        rep.kept,
-        rep.failed.len(),
-        t0.elapsed().as_secs_f64()
-    ));
-    if rep.failed.is_empty() {
-        Ok(Status::Ok)
-    } else {
-        anyhow::bail!("{} frame(s) failed", rep.failed.len())
-    }
+    super::finish_batch(
+        ui,
+        &args.select.dataset,
+        &format!("depth maps completed ({})", method.name()),
+        &rep,
+        t0,
+    )
 }

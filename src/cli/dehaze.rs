@@ -66,20 +66,5 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let bar = ui.progress();
     let t0 = std::time::Instant::now();
     let rep = dehaze_dataset(&ds, &cfg, &bar)?;
-    for e in &rep.failed {
-        eprintln!("error: {e}");
-    }
-    ui.info(format!(
-        "{}: {} frames dehazed, {} kept, {} failed, in {:.1} s",
-        args.select.dataset.display(),
-        rep.done,
-        rep.kept,
-        rep.failed.len(),
-        t0.elapsed().as_secs_f64()
-    ));
-    if rep.failed.is_empty() {
-        Ok(Status::Ok)
-    } else {
-        anyhow::bail!("{} frame(s) failed", rep.failed.len())
-    }
+    super::finish_batch(ui, &args.select.dataset, "frames dehazed", &rep, t0)
 }

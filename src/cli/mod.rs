@@ -243,6 +243,33 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
     }
 }
 
+/// The end of a per-frame batch command: each failed frame's error, one summary line
+/// (`DATASET: N <done>, K kept, F failed, in S s`), and exit 2 when any frame failed.
+pub fn finish_batch(
+    ui: Ui,
+    dataset: &std::path::Path,
+    done: &str,
+    rep: &ra6d::batch::BatchReport,
+    t0: std::time::Instant,
+) -> anyhow::Result<Status> {
+    for e in &rep.failed {
+        eprintln!("error: {e}");
+    }
+    ui.info(format!(
+        "{}: {} {done}, {} kept, {} failed, in {:.1} s",
+        dataset.display(),
+        rep.done,
+        rep.kept,
+        rep.failed.len(),
+        t0.elapsed().as_secs_f64()
+    ));
+    if rep.failed.is_empty() {
+        Ok(Status::Ok)
+    } else {
+        anyhow::bail!("{} frame(s) failed", rep.failed.len())
+    }
+}
+
 /// Whether an error is a closed stdout pipe (`ra6d … | head`), which exits 0.
 pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
