@@ -23,6 +23,7 @@ pub mod composite;
 pub mod correlate;
 pub mod dataset;
 pub mod error;
+pub mod experiment;
 pub mod fog;
 pub mod geometry;
 pub mod image;

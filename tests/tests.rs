@@ -11,6 +11,8 @@ mod bad_input;
 mod completion;
 #[path = "suite/eval.rs"]
 mod eval;
+#[path = "suite/experiment.rs"]
+mod experiment;
 #[path = "suite/fog.rs"]
 mod fog;
 #[path = "suite/pose.rs"]

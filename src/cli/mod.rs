@@ -8,6 +8,7 @@ mod correlate;
 mod dehaze;
 mod demo;
 mod eval;
+mod experiment;
 mod fog;
 mod infer;
 mod inspect;
@@ -63,6 +64,8 @@ enum Command {
     Validate(validate::Args),
     /// Score BOP results CSVs with ADD / ADD-S against the ground truth.
     Eval(eval::Args),
+    /// Run a study plan (TOML) of ra6d commands, resuming: each step's output is keyed by its inputs.
+    Experiment(experiment::Args),
     /// Render eval JSON summaries as the paper's tables (comparison, ablation, timing).
     Table(table::Args),
     /// Describe dataset files (PNG, depth, EXR, PLY, OBJ) and check them.
@@ -223,6 +226,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         Command::Demo(a) => demo::run(a, ui),
         Command::Validate(a) => validate::run(a, ui),
         Command::Eval(a) => eval::run(a, ui),
+        Command::Experiment(a) => experiment::run(a, ui),
         Command::Table(a) => table::run(a, ui),
         Command::Inspect(a) => inspect::run(a, ui),
         Command::Keypoints(a) => keypoints::run(a, ui),

@@ -101,7 +101,7 @@ impl Provenance {
     pub fn with_model(mut self, dir: &Path, weights: &Path) -> Result<Self> {
         let bytes = crate::io::read_bytes(weights)?;
         self.model = Some(dir.display().to_string());
-        self.model_fingerprint = Some(format!("{:016x}", fnv1a(&bytes)));
+        self.model_fingerprint = Some(format!("{:016x}", crate::io::fnv1a64(&bytes)));
         Ok(self)
     }
 
@@ -126,15 +126,6 @@ impl Provenance {
             None => self.method.clone(),
         }
     }
-}
-
-fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
 }
 
 /// The distinct scenes among `scenes`, in order of first appearance.

@@ -48,6 +48,16 @@ where
     Ok(())
 }
 
+/// FNV-1a, 64 bits: a fingerprint of bytes (model weights, an experiment step's command).
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
 /// Prefix of [`write_atomic`]'s temporary files; the writer's process id follows.
 pub const TMP_PREFIX: &str = ".ra6d-tmp-";
 
