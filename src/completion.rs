@@ -380,6 +380,37 @@ pub fn to_depth(m: &[f32], like: &DepthMap) -> DepthMap {
     )
 }
 
+/// Completes one depth map. The guided fill needs `guide`, the restored RGB, at any
+/// resolution (sampled at the nearest pixel where it differs from the depth's); without
+/// one it falls back to IP-Basic's defaults.
+pub fn complete(depth: &DepthMap, method: &Method, guide: Option<&RgbImage>) -> DepthMap {
+    let size = depth.size();
+    let m = metres(depth);
+    let done = match (method, guide) {
+        (Method::Guided(p), Some(g)) if g.size() == size => guided(&m, g, p),
+        (Method::Guided(p), Some(g)) => guided(&m, &nearest(g, size), p),
+        (Method::IpBasic(p), _) => ip_basic(&m, size.width, size.height, p),
+        (Method::Guided(_), None) => {
+            ip_basic(&m, size.width, size.height, &IpBasicParams::default())
+        }
+    };
+    to_depth(&done, depth)
+}
+
+/// `img` resampled to `size` at the nearest pixel.
+fn nearest(img: &RgbImage, size: crate::image::ImageSize) -> RgbImage {
+    let (sw, sh) = (img.width(), img.height());
+    let mut data = Vec::with_capacity(size.width * size.height * 3);
+    for y in 0..size.height {
+        let v = ((y as f64 + 0.5) * sh as f64 / size.height as f64) as usize;
+        for x in 0..size.width {
+            let u = ((x as f64 + 0.5) * sw as f64 / size.width as f64) as usize;
+            data.extend_from_slice(img.pixel(u.min(sw - 1), v.min(sh - 1)));
+        }
+    }
+    Image::from_vec(size, data).expect("sized")
+}
+
 const GUIDED_NEEDS: &str = "missing: the guided completion needs the restored RGB (run `ra6d dehaze` first, or use --method ipbasic)";
 
 /// `ra6d complete-depth`'s settings.
@@ -429,11 +460,9 @@ pub fn complete_dataset(
         }
         let dpath = f.scene.depth_path(Condition::Aerosol, f.im_id);
         let depth = png::read_depth(&dpath, f.camera.depth_scale)?;
-        let (w, h) = (depth.size().width, depth.size().height);
-        let m = metres(&depth);
-        let done = match &cfg.method {
-            Method::IpBasic(p) => ip_basic(&m, w, h, p),
-            Method::Guided(p) => {
+        let rgb = match &cfg.method {
+            Method::IpBasic(_) => None,
+            Method::Guided(_) => {
                 let rpath = f.scene.restored_path(f.im_id);
                 if !rpath.exists() {
                     return Err(Error::invalid(&rpath, "file", GUIDED_NEEDS));
@@ -446,10 +475,10 @@ pub fn complete_dataset(
                         format!("{} differs from the depth ({})", rgb.size(), depth.size()),
                     ));
                 }
-                guided(&m, &rgb, p)
+                Some(rgb)
             }
         };
-        png::write_depth(&out, &to_depth(&done, &depth))?;
+        png::write_depth(&out, &complete(&depth, &cfg.method, rgb.as_ref()))?;
         Ok(true)
     }))
 }
@@ -687,6 +716,57 @@ mod tests {
             assert!((out[y * w + 8] - 1.0).abs() < 1e-3, "{}", out[y * w + 8]);
             assert_eq!(out[y * w + 3], 0.5);
         }
+    }
+
+    #[test]
+    fn a_depth_map_is_completed_with_a_guide_of_another_size() {
+        // 16×8 depth, left half 500 mm, right half 1000 mm, holes on both sides of the
+        // edge; the guide is the same two colours at half the resolution (8×4), as the
+        // network's RGB is
+        let (w, h) = (16, 8);
+        let mut raw = Image::<u16, 1>::new(crate::image::ImageSize::new(w, h));
+        for y in 0..h {
+            for x in 0..w {
+                let v = if x == 7 || x == 8 {
+                    0
+                } else if x < 8 {
+                    500
+                } else {
+                    1000
+                };
+                raw.pixel_mut(x, y)[0] = v;
+            }
+        }
+        let depth = DepthMap::new(raw, 1.0);
+        let mut guide = RgbImage::new(crate::image::ImageSize::new(8, 4));
+        for y in 0..4 {
+            for x in 0..8 {
+                guide.pixel_mut(x, y).copy_from_slice(if x < 4 {
+                    &[200, 20, 20]
+                } else {
+                    &[20, 20, 200]
+                });
+            }
+        }
+        let g = complete(
+            &depth,
+            &Method::Guided(GuidedParams::default()),
+            Some(&guide),
+        );
+        assert_eq!(g.size(), depth.size());
+        for y in 0..h {
+            assert_eq!(g.raw.pixel(7, y)[0], 500);
+            assert_eq!(g.raw.pixel(8, y)[0], 1000);
+            assert_eq!(g.raw.pixel(2, y)[0], 500);
+        }
+        // IP-Basic ignores the guide and fills every hole
+        let ip = complete(
+            &depth,
+            &Method::IpBasic(IpBasicParams::default()),
+            Some(&guide),
+        );
+        assert!((0..w * h).all(|i| ip.raw.data()[i] > 0));
+        assert_eq!(ip.depth_scale, 1.0);
     }
 
     #[test]

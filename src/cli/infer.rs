@@ -309,6 +309,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             "distill": pred.info.is_student() && !v.no_distill,
             "kp_loss": !v.no_kp_loss,
             "teacher_init": pred.info.is_student() && !v.from_scratch,
+            "depth_completion": v.depth_completion.map(|c| c.name()),
         },
         "timing_ms": rep.mean,
         "frames": rep.frames,
@@ -337,13 +338,13 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     sidecar.write(&out)?;
     let t = rep.mean;
     ui.info(format!(
-        "{}: {} estimates for {} frames ({} without), {:.1} frames/s; per frame ms: read {:.1}, dehaze {:.1}, localise {:.1}, agp {:.1}, network {:.1}, voting {:.1}, fit {:.2}, total {:.1}",
+        "{}: {} estimates for {} frames ({} without), {:.1} frames/s; per frame ms: read {:.1}, dehaze {:.1}, complete {:.1}, localise {:.1}, agp {:.1}, network {:.1}, voting {:.1}, fit {:.2}, total {:.1}",
         out.display(),
         rep.estimates.len(),
         rep.frames,
         rep.empty,
         rep.frames as f64 / rep.wall_s.max(1e-9),
-        t.read_ms, t.dehaze_ms, t.localise_ms, t.agp_ms, t.network_ms, t.voting_ms, t.fit_ms, t.total_ms
+        t.read_ms, t.dehaze_ms, t.complete_ms, t.localise_ms, t.agp_ms, t.network_ms, t.voting_ms, t.fit_ms, t.total_ms
     ));
     println!("{}", out.display());
     Ok(Status::Ok)

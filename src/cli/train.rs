@@ -2,7 +2,7 @@
 
 use super::{Status, Ui};
 use ra6d::dataset::Dataset;
-use ra6d::nn::config::{PoseNetConfig, Role, TrainConfig, Variant};
+use ra6d::nn::config::{DepthCompletion, PoseNetConfig, Role, TrainConfig, Variant};
 use ra6d::nn::model::DehazeSpec;
 use ra6d::nn::train::{train, TrainOptions};
 use std::path::PathBuf;
@@ -86,6 +86,12 @@ pub struct Args {
     /// Do not start from the teacher's weights.
     #[arg(long)]
     from_scratch: bool,
+    /// Students: complete the aerosol depth before the network sees it, in training and
+    /// at inference (the restoration-first baseline after Son et al., with
+    /// `--no-attention --no-distill` and the dehazed RGB): `ipbasic`, or `guided` (the
+    /// fill guided by the network's RGB).
+    #[arg(long, value_enum, value_name = "METHOD")]
+    depth_completion: Option<CompletionArg>,
     /// No colour / blur augmentation.
     #[arg(long)]
     no_augment: bool,
@@ -110,9 +116,20 @@ pub struct Args {
     /// Continue from the checkpoint in MODEL_DIR.
     #[arg(long)]
     resume: bool,
+    /// Crop presets: the first stage of the two-stage model, a whole-frame model of the
+    /// same role (`--preset localiser`), copied into MODEL_DIR/localiser/ when the
+    /// training ends, so that one MODEL_DIR holds both stages.
+    #[arg(long, value_name = "DIR")]
+    localiser: Option<PathBuf>,
     /// Output model directory.
     #[arg(long, value_name = "MODEL_DIR")]
     out: PathBuf,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum CompletionArg {
+    Ipbasic,
+    Guided,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -147,11 +164,33 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         no_kp_loss: args.no_kp_loss,
         no_attention: args.no_attention,
         from_scratch: args.from_scratch,
+        depth_completion: args.depth_completion.map(|c| match c {
+            CompletionArg::Ipbasic => DepthCompletion::Ipbasic,
+            CompletionArg::Guided => DepthCompletion::Guided,
+        }),
     };
     if role == Role::Teacher && (variant != Variant::default() || args.teacher.is_some()) {
         anyhow::bail!(
-            "--teacher and the variant flags (--no-…, --from-scratch) are for --role student"
+            "--teacher and the variant flags (--no-…, --from-scratch, --depth-completion) are for --role student"
         );
+    }
+    if let Some(dir) = &args.localiser {
+        let l = ra6d::nn::model::read_info(dir)?;
+        let crop = match &args.teacher {
+            Some(t) => ra6d::nn::model::read_info(t)?.net.crop.is_some(),
+            None => PoseNetConfig::preset(&args.preset).is_some_and(|n| n.crop.is_some()),
+        };
+        if !crop {
+            anyhow::bail!(
+                "--localiser: only a crop model (--preset cpu, tiny-crop) has a first stage"
+            );
+        }
+        if l.net.crop.is_some() || l.is_student() != (role == Role::Student) {
+            anyhow::bail!(
+                "{}: net: the localiser must be a whole-frame model of the same role",
+                dir.join("config.json").display()
+            );
+        }
     }
     let dehaze = if role == Role::Student && !(args.no_dehaze && args.no_attention) {
         let model = if args.dehaze == "net" {
@@ -227,6 +266,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let t0 = std::time::Instant::now();
     let bar = ui.progress();
     let info = train(&ds, &opts, &|line| ui.info(line), &bar)?;
+    if let Some(dir) = &args.localiser {
+        copy_dir(dir, &args.out.join(ra6d::nn::infer::LOCALISER_DIR))?;
+    }
     ui.info(format!(
         "{}: {} epochs on {} in {:.0} s",
         args.out.display(),

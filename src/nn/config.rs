@@ -335,6 +335,39 @@ pub struct Variant {
     pub no_attention: bool,
     /// Not initialised from the teacher.
     pub from_scratch: bool,
+    /// The aerosol depth completed before the network sees it (the restoration-first
+    /// baseline, after Son et al.); none for models trained before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_completion: Option<DepthCompletion>,
+}
+
+/// How a student's aerosol depth is completed (`ra6d complete-depth`'s methods, with
+/// their default settings).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DepthCompletion {
+    /// IP-Basic's fast fill.
+    Ipbasic,
+    /// The joint-bilateral fill guided by the (restored) RGB.
+    Guided,
+}
+
+impl DepthCompletion {
+    /// The name (`ipbasic`, `guided`).
+    pub fn name(self) -> &'static str {
+        match self {
+            DepthCompletion::Ipbasic => "ipbasic",
+            DepthCompletion::Guided => "guided",
+        }
+    }
+
+    /// The method with its default settings.
+    pub fn method(self) -> crate::completion::Method {
+        match self {
+            DepthCompletion::Ipbasic => crate::completion::Method::IpBasic(Default::default()),
+            DepthCompletion::Guided => crate::completion::Method::Guided(Default::default()),
+        }
+    }
 }
 
 impl Variant {
@@ -355,6 +388,11 @@ impl Variant {
         }
         if self.from_scratch {
             v.push("from-scratch");
+        }
+        let completed;
+        if let Some(c) = self.depth_completion {
+            completed = format!("completed-{}", c.name());
+            v.push(&completed);
         }
         if v.is_empty() {
             "full".into()

@@ -24,6 +24,9 @@ pub struct StageTimes {
     /// Dehazing (restored RGB + attention).
     #[serde(rename = "dehaze")]
     pub dehaze_ms: f64,
+    /// Depth completion (restoration-first models).
+    #[serde(rename = "complete", default, skip_serializing_if = "is_zero")]
+    pub complete_ms: f64,
     /// The first stage (two-stage models): the localiser's point draw, network and
     /// centre voting on the whole frame.
     #[serde(rename = "localise")]
@@ -45,11 +48,16 @@ pub struct StageTimes {
     pub total_ms: f64,
 }
 
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
 impl StageTimes {
     /// Adds another frame's times.
     pub fn add(&mut self, o: &StageTimes) {
         self.read_ms += o.read_ms;
         self.dehaze_ms += o.dehaze_ms;
+        self.complete_ms += o.complete_ms;
         self.localise_ms += o.localise_ms;
         self.agp_ms += o.agp_ms;
         self.network_ms += o.network_ms;
@@ -63,6 +71,7 @@ impl StageTimes {
         StageTimes {
             read_ms: self.read_ms / n,
             dehaze_ms: self.dehaze_ms / n,
+            complete_ms: self.complete_ms / n,
             localise_ms: self.localise_ms / n,
             agp_ms: self.agp_ms / n,
             network_ms: self.network_ms / n,
@@ -267,6 +276,11 @@ impl Predictor {
                     "this student model needs a dehazing method",
                 ));
             }
+            if let Some(c) = self.info.train.variant.depth_completion {
+                let tc = Instant::now();
+                v.depth = crate::completion::complete(&v.depth, &c.method(), Some(&v.image));
+                t.complete_ms += tc.elapsed().as_secs_f64() * 1e3;
+            }
         }
         Ok(v)
     }
@@ -289,7 +303,7 @@ impl Predictor {
                 // first stage: the localiser on the whole frame
                 let tl = Instant::now();
                 let lview = loc.view(&raw, &mut t)?;
-                let td = t.dehaze_ms;
+                let td = t.dehaze_ms + t.complete_ms;
                 let mut lt = StageTimes::default();
                 let found = if self.oracle_centres {
                     self.gt_centres(f)?

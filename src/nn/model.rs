@@ -119,6 +119,14 @@ impl ModelInfo {
                 let v = &self.train.variant;
                 if v.no_attention && v.no_distill && v.no_dehaze && v.from_scratch {
                     "ffb6d-aerosol".into()
+                } else if let (Some(c), true, true, false) = (
+                    v.depth_completion,
+                    v.no_attention,
+                    v.no_distill,
+                    v.no_dehaze,
+                ) {
+                    // dehazed RGB, completed depth, a plain 9-D network: Son et al.
+                    format!("restoration-first ({})", c.name())
                 } else if v.label() == "full" {
                     "ra6d".into()
                 } else {

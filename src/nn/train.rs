@@ -110,6 +110,7 @@ fn load_frames(
     want_clean: bool,
     want_aerosol: bool,
     aerosol: Option<(&Restorer, bool)>,
+    completion: Option<super::config::DepthCompletion>,
 ) -> Result<Vec<TrainFrame>> {
     use rayon::prelude::*;
     let mut gts = std::collections::BTreeMap::new();
@@ -129,6 +130,9 @@ fn load_frames(
                     v.image = d.restored;
                 }
                 v.attention = Some(d.attention);
+            }
+            if let (Some(v), Some(c)) = (aer.as_mut(), completion) {
+                v.depth = crate::completion::complete(&v.depth, &c.method(), Some(&v.image));
             }
             let size = clean
                 .as_ref()
@@ -581,6 +585,7 @@ pub fn train(
         tc.role == Role::Teacher || distil,
         tc.role == Role::Student,
         dehaze.as_ref().map(|(d, _)| (d, tc.variant.no_dehaze)),
+        tc.variant.depth_completion,
     )?;
     log(&format!("loaded in {:.1} s", t0.elapsed().as_secs_f64()));
     let set = Arc::new(set);

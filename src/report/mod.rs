@@ -73,7 +73,9 @@ pub const MISSING: &str = "–";
 pub const CHECK: &str = "✓";
 
 /// The stages of a timing table, in pipeline order.
-pub const TIMING_STAGES: [&str; 7] = ["read", "dehaze", "agp", "network", "voting", "fit", "total"];
+pub const TIMING_STAGES: [&str; 9] = [
+    "read", "dehaze", "complete", "localise", "agp", "network", "voting", "fit", "total",
+];
 
 /// Which paper table to build.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

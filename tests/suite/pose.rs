@@ -360,16 +360,91 @@ fn demo_runs_the_pipeline_without_writing_into_the_sample_data() {
 }
 
 #[test]
+fn a_restoration_first_student_completes_its_depth_in_training_and_inference() {
+    let d = data_copy();
+    let m = d.path().join("m/son");
+    let o = train_tiny(
+        d.path(),
+        &m,
+        &[
+            "--role",
+            "student",
+            "--no-attention",
+            "--no-distill",
+            "--from-scratch",
+            "--dehaze",
+            "dcp",
+            "--depth-completion",
+            "ipbasic",
+            "--epochs",
+            "1",
+        ],
+    );
+    o.expect_code(0);
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(m.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["train"]["variant"]["depth_completion"], "ipbasic");
+    assert_eq!(cfg["in_dim"], 9);
+    let out = d.path().join("p/son.csv");
+    let o = ra6d(&[
+        "infer",
+        "--dataset",
+        s(d.path()),
+        "--model",
+        s(&m),
+        "--out",
+        s(&out),
+        "--jobs",
+        "1",
+    ]);
+    o.expect_code(0);
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&out))).unwrap())
+            .unwrap();
+    assert_eq!(side["method"], "restoration-first (ipbasic)");
+    assert_eq!(side["variant"]["depth_completion"], "ipbasic");
+    assert!(
+        side["timing_ms"]["complete"].as_f64().unwrap() > 0.0,
+        "{side}"
+    );
+    // Table 2 shows the completion as a stage of its own
+    let e = ra6d(&[
+        "eval",
+        "--dataset",
+        s(d.path()),
+        "--predictions",
+        s(&out),
+        "--format",
+        "json",
+    ]);
+    e.expect_code(0);
+    let ev = d.path().join("p/son.json");
+    std::fs::write(&ev, &e.stdout).unwrap();
+    let t = ra6d(&["table", "--kind", "timing", s(&ev)]);
+    t.expect_code(0);
+    assert!(
+        t.stdout.lines().next().unwrap().contains("| complete_ms |"),
+        "{}",
+        t.stdout
+    );
+    // a teacher takes no completion
+    let o = train_tiny(
+        d.path(),
+        &d.path().join("m/t"),
+        &["--role", "teacher", "--depth-completion", "guided"],
+    );
+    o.expect_code(2);
+    assert!(o.stderr.contains("--depth-completion"), "{}", o.stderr);
+}
+
+#[test]
 fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
     let d = data_copy();
     let m = d.path().join("m/two");
-    train_tiny(
-        d.path(),
-        &m.join("localiser"),
-        &["--role", "teacher", "--epochs", "1"],
-    )
-    .expect_code(0);
-    // the second stage: crops around the GT centres, jittered
+    let loc = d.path().join("m/loc");
+    train_tiny(d.path(), &loc, &["--role", "teacher", "--epochs", "1"]).expect_code(0);
+    // the second stage: crops around the GT centres, jittered; `--localiser` puts the
+    // first stage into the model directory when the training ends
     let mut a = vec![
         "train",
         "--dataset",
@@ -382,12 +457,42 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         "1",
         "--role",
         "teacher",
+        "--localiser",
+        s(&loc),
         "--out",
         s(&m),
     ];
     let o = ra6d(&a);
     o.expect_code(0);
     assert!(o.stderr.contains("object crops per epoch"), "{}", o.stderr);
+    for f in ["config.json", "model.safetensors"] {
+        assert_eq!(
+            std::fs::read(m.join("localiser").join(f)).unwrap(),
+            std::fs::read(loc.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // a crop model is refused as a localiser, and a whole-frame model has no first stage
+    let mut bad = a.clone();
+    let n = bad.len();
+    bad[n - 3] = s(&m);
+    let bad_out = d.path().join("m/bad");
+    bad[n - 1] = s(&bad_out);
+    let o = ra6d(&bad);
+    o.expect_code(2);
+    assert!(
+        o.stderr
+            .contains("the localiser must be a whole-frame model"),
+        "{}",
+        o.stderr
+    );
+    let o = train_tiny(
+        d.path(),
+        &d.path().join("m/bad2"),
+        &["--role", "teacher", "--epochs", "1", "--localiser", s(&loc)],
+    );
+    o.expect_code(2);
+    assert!(o.stderr.contains("only a crop model"), "{}", o.stderr);
     let cfg: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(m.join("config.json")).unwrap()).unwrap();
     assert_eq!(cfg["net"]["crop"]["size"], 32);
