@@ -450,16 +450,8 @@ fn lr_at(tc: &TrainConfig, step: usize, total: usize) -> f64 {
     lo + 0.5 * (tc.lr - lo) * (1.0 + (std::f64::consts::PI * t).cos())
 }
 
-/// Trains a model and writes its directory after every epoch. `log` receives one line
-/// per epoch (and start-up notes); `progress` counts the steps of each epoch.
-pub fn train(
-    ds: &Dataset,
-    opts: &TrainOptions,
-    log: &dyn Fn(&str),
-    progress: &dyn crate::progress::Progress,
-) -> Result<ModelInfo> {
-    use burn::optim::{AdamConfig, GradientsParams};
-    let tc = opts.train.clone();
+/// The training settings' ranges (a library caller has no clap to check them).
+fn check_settings(tc: &TrainConfig) -> Result<()> {
     let checks = [
         ("epochs", tc.epochs > 0, "expected at least 1"),
         ("batch", tc.batch > 0, "expected at least 1"),
@@ -482,19 +474,19 @@ pub fn train(
     if let Some((name, _, want)) = checks.iter().find(|c| !c.1) {
         return Err(Error::setting(*name, *want));
     }
-    if tc.role == Role::Student {
-        ds.require_pairs(
-            &opts.split,
-            "a student learns on the aerosol half and (distilled) from the clean half",
-        )?;
-    }
-    let base = super::device(&opts.device)?;
-    base.seed(tc.seed);
-    let ad = base.clone().autodiff();
-    // teacher, architecture and objects
-    let (teacher_info, teacher_net) = match (tc.role, &opts.teacher) {
+    Ok(())
+}
+
+/// The teacher a student starts from and distils from (`None` for a teacher, and for a
+/// student trained from scratch without distillation).
+fn load_teacher(
+    tc: &TrainConfig,
+    opts: &TrainOptions,
+    base: &Device,
+) -> Result<(Option<ModelInfo>, Option<PoseNet>)> {
+    Ok(match (tc.role, &opts.teacher) {
         (Role::Student, Some(dir)) => {
-            let (i, n) = model::load(dir, &base)?;
+            let (i, n) = model::load(dir, base)?;
             if i.train.role != Role::Teacher {
                 return Err(Error::invalid(
                     dir.join("config.json"),
@@ -511,12 +503,13 @@ pub fn train(
             ))
         }
         _ => (None, None),
-    };
-    let cfg = teacher_info
-        .as_ref()
-        .map_or(opts.net.clone(), |t| t.net.clone());
-    cfg.check().map_err(crate::error::FieldError::as_setting)?;
-    let objects_ids: Vec<u32> = if let Some(t) = &teacher_info {
+    })
+}
+
+/// The objects to train on: the teacher's (a student), else those asked for, else every
+/// object with keypoints.
+fn object_ids(ds: &Dataset, opts: &TrainOptions, teacher: Option<&ModelInfo>) -> Result<Vec<u32>> {
+    Ok(if let Some(t) = teacher {
         if !opts.objects.is_empty() && opts.objects != t.objects {
             return Err(Error::setting(
                 "objects",
@@ -534,7 +527,243 @@ pub fn train(
             .collect()
     } else {
         opts.objects.clone()
+    })
+}
+
+/// The split's frames of the objects, at most `max_frames` of them, evenly spaced.
+fn select_frames(ds: &Dataset, opts: &TrainOptions, ids: &[u32]) -> Result<Vec<FrameRef>> {
+    let mut frames = ds.frames(&opts.split, ids)?;
+    if opts.max_frames > 0 && frames.len() > opts.max_frames {
+        let step = frames.len() as f64 / opts.max_frames as f64;
+        frames = (0..opts.max_frames)
+            .map(|i| frames[(i as f64 * step) as usize].clone())
+            .collect();
+    }
+    if frames.is_empty() {
+        return Err(Error::Usage(format!(
+            "split {}: no frames of objects {ids:?}",
+            opts.split
+        )));
+    }
+    Ok(frames)
+}
+
+/// The network to train and, when it resumes with them, Adam's moments: the checkpoint
+/// in `opts.out` (`resume`; its epochs and history go into `info`), else the teacher's
+/// weights widened to the student's input (a student not from scratch), else new weights.
+fn start_network(
+    opts: &TrainOptions,
+    info: &mut ModelInfo,
+    ad: &Device,
+    log: &dyn Fn(&str),
+) -> Result<(PoseNet, Option<burn::optim::ModuleOptimizer>)> {
+    let mut resumed_optim = None;
+    let net = if opts.resume && opts.out.join("config.json").exists() {
+        let (prev, n) = model::load(&opts.out, ad)?;
+        // a checkpoint made before `head_scale` (1) goes on with its own scale, though
+        // the preset's is now 0.1
+        let mut want = info.net.clone();
+        want.head_scale = prev.net.head_scale;
+        if prev.net != want
+            || prev.objects != info.objects
+            || prev.in_dim != info.in_dim
+            || prev.train.role != info.train.role
+        {
+            return Err(Error::invalid(
+                opts.out.join("config.json"),
+                "net",
+                "--resume: the checkpoint is of another network, role or object set",
+            ));
+        }
+        info.net = prev.net.clone();
+        info.epochs_done = prev.epochs_done;
+        info.history = prev.history;
+        info.precise_bn = prev.precise_bn;
+        // Adam's moments, when the checkpoint's optimiser state is of the same epoch
+        let stamp = opts.out.join(OPTIMIZER_DIR).join("epoch.txt");
+        let same_epoch = std::fs::read_to_string(&stamp)
+            .ok()
+            .and_then(|t| t.trim().parse::<usize>().ok())
+            == Some(info.epochs_done);
+        let n = if same_epoch {
+            let (n, o) = load_optimizer_state(&opts.out, n)?;
+            resumed_optim = Some(o);
+            log(&format!(
+                "resuming after epoch {} with Adam's moments",
+                info.epochs_done
+            ));
+            n
+        } else {
+            log(&format!(
+                "resuming after epoch {} (no optimiser state of that epoch: Adam starts afresh)",
+                info.epochs_done
+            ));
+            n
+        };
+        n
+    } else if let (Some(dir), false) = (&opts.teacher, info.train.variant.from_scratch) {
+        let (_, n) = model::load(dir, ad)?;
+        n.widen_input(info.in_dim)
+    } else {
+        PoseNet::new(&info.net, info.in_dim, info.objects.len() + 1, ad)
     };
+    Ok((net, resumed_optim))
+}
+
+/// What a training step needs besides the network and the batch.
+struct StepContext<'a> {
+    tc: &'a TrainConfig,
+    /// Points per sample.
+    n: usize,
+    /// Points per level of the point pyramid.
+    sizes: &'a [usize],
+    /// The teacher, when the student distils.
+    teacher: Option<&'a PoseNet>,
+    /// The device with autodiff (the network) and without (the teacher).
+    ad: &'a Device,
+    base: &'a Device,
+}
+
+/// The loss of one batch to back-propagate; the values to log (total, segmentation,
+/// keypoints, centres, distillation); and the coordinate loss (models with that head).
+fn batch_loss(
+    net: &PoseNet,
+    items: &[Item],
+    cx: &StepContext,
+) -> (Tensor<1>, [f64; 5], Option<f64>) {
+    let tc = cx.tc;
+    let b = items.len();
+    let samples: Vec<&Sample> = items.iter().map(|i| &i.sample).collect();
+    let input = data::batch(&samples, cx.ad);
+    let out = net.forward(&input);
+    let labels: Vec<u8> = items
+        .iter()
+        .flat_map(|i| i.sample.labels.iter().copied())
+        .collect();
+    let kp_t: Vec<f32> = items
+        .iter()
+        .flat_map(|i| i.targets.kp.iter().copied())
+        .collect();
+    let ctr_t: Vec<f32> = items
+        .iter()
+        .flat_map(|i| i.targets.ctr.iter().copied())
+        .collect();
+    let coord_t: Vec<f32> = items
+        .iter()
+        .flat_map(|i| i.targets.coord.iter().copied())
+        .collect();
+    let mut l = kp_losses(&out, &labels, &kp_t, &ctr_t, Some(&coord_t), b, cx.n, cx.ad);
+    if let Some((ps, pc)) = out.pixels.clone() {
+        // the localiser's dense heads, reported with the point terms
+        let ts: Vec<&Targets> = items.iter().map(|i| &i.targets).collect();
+        let (a, c) = pixel_losses(ps, pc, &samples, &ts, tc.seg_balance as f32, cx.ad);
+        l.seg = l.seg + a;
+        l.ctr = l.ctr + c;
+    }
+    let mut l_kp = l.seg.clone() * 2.0 + l.kp.clone() + l.ctr.clone();
+    let mut coord = None;
+    if let Some(c) = l.coord.clone() {
+        coord = Some(f64::from(c.clone().into_scalar::<f32>()));
+        l_kp = l_kp + c;
+    }
+    let mut loss = if tc.variant.no_kp_loss {
+        l_kp.clone() * 0.0
+    } else {
+        l_kp.clone() * tc.lambda_kp
+    };
+    let mut l_d_val = 0.0;
+    if let Some(tn) = cx.teacher {
+        let ts: Vec<&Sample> = items
+            .iter()
+            .map(|i| i.teacher.as_ref().expect("teacher sample"))
+            .collect();
+        let t_out = tn.forward(&data::batch(&ts, cx.base));
+        let att: Vec<&[f32]> = items
+            .iter()
+            .map(|i| i.sample.attention.as_slice())
+            .collect();
+        let mut ld: Option<Tensor<1>> = None;
+        for (lvl, (sf, tf)) in out.features.iter().zip(t_out.features).enumerate() {
+            let nl = cx.sizes[lvl + 1];
+            let w = distill_weights(&att, nl, tc.distill_top);
+            let w_t = Tensor::<1>::from_data(TensorData::new(w, [b * nl]), cx.ad);
+            let tf = Tensor::<2>::from_data(tf.into_data(), cx.ad);
+            let term = distill_loss(sf.clone(), tf, w_t);
+            ld = Some(match ld {
+                Some(x) => x + term,
+                None => term,
+            });
+        }
+        let ld = ld.expect("4 levels") / 4.0;
+        l_d_val = f64::from(ld.clone().into_scalar::<f32>());
+        loss = loss + ld * tc.lambda_distill;
+    }
+    let vals = [
+        f64::from(loss.clone().into_scalar::<f32>()),
+        f64::from(l.seg.into_scalar::<f32>()),
+        f64::from(l.kp.into_scalar::<f32>()),
+        f64::from(l.ctr.into_scalar::<f32>()),
+        l_d_val,
+    ];
+    (loss, vals, coord)
+}
+
+/// The error of an epoch whose loader thread panicked (the last checkpoint is kept).
+fn loader_panicked(panic: &(dyn std::any::Any + Send), epoch: usize) -> Error {
+    let msg = panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "no message".into());
+    Error::Internal(format!(
+        "epoch {}: the training data loader panicked ({msg}); the checkpoint of epoch {} is kept",
+        epoch + 1,
+        epoch
+    ))
+}
+
+/// The checkpoint of an epoch: weights, `config.json` and `train_log.csv`, then Adam's
+/// state, stamped with its epoch last (so that a stamp always names complete moments).
+fn save_checkpoint(
+    out: &std::path::Path,
+    info: &ModelInfo,
+    net: &PoseNet,
+    optim: &burn::optim::ModuleOptimizer,
+) -> Result<()> {
+    model::save(out, info, &net.valid())?;
+    let stamp = out.join(OPTIMIZER_DIR).join("epoch.txt");
+    let _ = std::fs::remove_file(&stamp);
+    save_optimizer_state(out, net, optim)?;
+    crate::io::write_bytes_atomic(&stamp, format!("{}\n", info.epochs_done).as_bytes())
+}
+
+/// Trains a model and writes its directory after every epoch. `log` receives one line
+/// per epoch (and start-up notes); `progress` counts the steps of each epoch.
+pub fn train(
+    ds: &Dataset,
+    opts: &TrainOptions,
+    log: &dyn Fn(&str),
+    progress: &dyn crate::progress::Progress,
+) -> Result<ModelInfo> {
+    use burn::optim::{AdamConfig, GradientsParams};
+    let tc = opts.train.clone();
+    check_settings(&tc)?;
+    if tc.role == Role::Student {
+        ds.require_pairs(
+            &opts.split,
+            "a student learns on the aerosol half and (distilled) from the clean half",
+        )?;
+    }
+    let base = super::device(&opts.device)?;
+    base.seed(tc.seed);
+    let ad = base.clone().autodiff();
+    // teacher, architecture and objects
+    let (teacher_info, teacher_net) = load_teacher(&tc, opts, &base)?;
+    let cfg = teacher_info
+        .as_ref()
+        .map_or(opts.net.clone(), |t| t.net.clone());
+    cfg.check().map_err(crate::error::FieldError::as_setting)?;
+    let objects_ids = object_ids(ds, opts, teacher_info.as_ref())?;
     let objects = ObjectSet::load(ds, &objects_ids, cfg.keypoints)?;
     let with_attention = tc.role == Role::Student && !tc.variant.no_attention;
     let in_dim = if with_attention { 10 } else { 9 };
@@ -558,20 +787,7 @@ pub fn train(
         }
         _ => None,
     };
-    // frames
-    let mut frames = ds.frames(&opts.split, &objects_ids)?;
-    if opts.max_frames > 0 && frames.len() > opts.max_frames {
-        let step = frames.len() as f64 / opts.max_frames as f64;
-        frames = (0..opts.max_frames)
-            .map(|i| frames[(i as f64 * step) as usize].clone())
-            .collect();
-    }
-    if frames.is_empty() {
-        return Err(Error::Usage(format!(
-            "split {}: no frames of objects {objects_ids:?}",
-            opts.split
-        )));
-    }
+    let frames = select_frames(ds, opts, &objects_ids)?;
     log(&format!(
         "loading {} frames of split {}",
         frames.len(),
@@ -609,56 +825,7 @@ pub fn train(
         parameters: 0,
         precise_bn: false,
     };
-    let mut resumed_optim = None;
-    let mut net = if opts.resume && opts.out.join("config.json").exists() {
-        let (prev, n) = model::load(&opts.out, &ad)?;
-        // a checkpoint made before `head_scale` (1) goes on with its own scale, though
-        // the preset's is now 0.1
-        let mut want = cfg.clone();
-        want.head_scale = prev.net.head_scale;
-        if prev.net != want
-            || prev.objects != objects_ids
-            || prev.in_dim != in_dim
-            || prev.train.role != tc.role
-        {
-            return Err(Error::invalid(
-                opts.out.join("config.json"),
-                "net",
-                "--resume: the checkpoint is of another network, role or object set",
-            ));
-        }
-        info.net = prev.net.clone();
-        info.epochs_done = prev.epochs_done;
-        info.history = prev.history;
-        info.precise_bn = prev.precise_bn;
-        // Adam's moments, when the checkpoint's optimiser state is of the same epoch
-        let stamp = opts.out.join(OPTIMIZER_DIR).join("epoch.txt");
-        let same_epoch = std::fs::read_to_string(&stamp)
-            .ok()
-            .and_then(|t| t.trim().parse::<usize>().ok())
-            == Some(info.epochs_done);
-        let n = if same_epoch {
-            let (n, o) = load_optimizer_state(&opts.out, n)?;
-            resumed_optim = Some(o);
-            log(&format!(
-                "resuming after epoch {} with Adam's moments",
-                info.epochs_done
-            ));
-            n
-        } else {
-            log(&format!(
-                "resuming after epoch {} (no optimiser state of that epoch: Adam starts afresh)",
-                info.epochs_done
-            ));
-            n
-        };
-        n
-    } else if let (Some(_), false) = (&teacher_info, tc.variant.from_scratch) {
-        let (_, n) = model::load(opts.teacher.as_ref().expect("teacher"), &ad)?;
-        n.widen_input(in_dim)
-    } else {
-        PoseNet::new(&cfg, in_dim, objects.ids.len() + 1, &ad)
-    };
+    let (mut net, resumed_optim) = start_network(opts, &mut info, &ad, log)?;
     info.parameters = net.num_params();
     log(&format!(
         "{} network, {} parameters, {} point channels, objects {:?}",
@@ -679,6 +846,14 @@ pub fn train(
     let total = per_epoch * tc.epochs;
     let n = cfg.points;
     let sizes = cfg.level_sizes();
+    let cx = StepContext {
+        tc: &tc,
+        n,
+        sizes: &sizes,
+        teacher: if distil { teacher_net.as_ref() } else { None },
+        ad: &ad,
+        base: &base,
+    };
     for epoch in info.epochs_done..tc.epochs {
         let te = std::time::Instant::now();
         // the epoch's order, then a producer thread drawing batches
@@ -732,79 +907,10 @@ pub fn train(
                 continue;
             }
             let tf = std::time::Instant::now();
-            let b = items.len();
-            let samples: Vec<&Sample> = items.iter().map(|i| &i.sample).collect();
-            let input = data::batch(&samples, &ad);
-            let out = net.forward(&input);
-            let labels: Vec<u8> = items
-                .iter()
-                .flat_map(|i| i.sample.labels.iter().copied())
-                .collect();
-            let kp_t: Vec<f32> = items
-                .iter()
-                .flat_map(|i| i.targets.kp.iter().copied())
-                .collect();
-            let ctr_t: Vec<f32> = items
-                .iter()
-                .flat_map(|i| i.targets.ctr.iter().copied())
-                .collect();
-            let coord_t: Vec<f32> = items
-                .iter()
-                .flat_map(|i| i.targets.coord.iter().copied())
-                .collect();
-            let mut l = kp_losses(&out, &labels, &kp_t, &ctr_t, Some(&coord_t), b, n, &ad);
-            if let Some((ps, pc)) = out.pixels.clone() {
-                // the localiser's dense heads, reported with the point terms
-                let ts: Vec<&Targets> = items.iter().map(|i| &i.targets).collect();
-                let (a, c) = pixel_losses(ps, pc, &samples, &ts, tc.seg_balance as f32, &ad);
-                l.seg = l.seg + a;
-                l.ctr = l.ctr + c;
+            let (loss, vals, coord) = batch_loss(&net, &items, &cx);
+            if let Some(c) = coord {
+                coord_sum += c;
             }
-            let mut l_kp = l.seg.clone() * 2.0 + l.kp.clone() + l.ctr.clone();
-            if let Some(c) = l.coord.clone() {
-                coord_sum += f64::from(c.clone().into_scalar::<f32>());
-                l_kp = l_kp + c;
-            }
-            let mut loss = if tc.variant.no_kp_loss {
-                l_kp.clone() * 0.0
-            } else {
-                l_kp.clone() * tc.lambda_kp
-            };
-            let mut l_d_val = 0.0;
-            if distil {
-                let tn = teacher_net.as_ref().expect("teacher loaded");
-                let ts: Vec<&Sample> = items
-                    .iter()
-                    .map(|i| i.teacher.as_ref().expect("teacher sample"))
-                    .collect();
-                let t_out = tn.forward(&data::batch(&ts, &base));
-                let att: Vec<&[f32]> = items
-                    .iter()
-                    .map(|i| i.sample.attention.as_slice())
-                    .collect();
-                let mut ld: Option<Tensor<1>> = None;
-                for (lvl, (sf, tf)) in out.features.iter().zip(t_out.features).enumerate() {
-                    let nl = sizes[lvl + 1];
-                    let w = distill_weights(&att, nl, tc.distill_top);
-                    let w_t = Tensor::<1>::from_data(TensorData::new(w, [b * nl]), &ad);
-                    let tf = Tensor::<2>::from_data(tf.into_data(), &ad);
-                    let term = distill_loss(sf.clone(), tf, w_t);
-                    ld = Some(match ld {
-                        Some(x) => x + term,
-                        None => term,
-                    });
-                }
-                let ld = ld.expect("4 levels") / 4.0;
-                l_d_val = f64::from(ld.clone().into_scalar::<f32>());
-                loss = loss + ld * tc.lambda_distill;
-            }
-            let vals = [
-                f64::from(loss.clone().into_scalar::<f32>()),
-                f64::from(l.seg.into_scalar::<f32>()),
-                f64::from(l.kp.into_scalar::<f32>()),
-                f64::from(l.ctr.into_scalar::<f32>()),
-                l_d_val,
-            ];
             if !vals[0].is_finite() {
                 return Err(Error::setting(
                     "lr",
@@ -836,16 +942,7 @@ pub fn train(
             1e3 * prof[2] / steps.max(1) as f64
         ));
         if let Err(panic) = prod.join() {
-            let msg = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "no message".into());
-            return Err(Error::Internal(format!(
-                "epoch {}: the training data loader panicked ({msg}); the checkpoint of epoch {} is kept",
-                epoch + 1,
-                epoch
-            )));
+            return Err(loader_panicked(panic.as_ref(), epoch));
         }
         if cfg.coord_head {
             log(&format!(
@@ -877,12 +974,7 @@ pub fn train(
         ));
         info.history.push(entry);
         info.epochs_done = epoch + 1;
-        model::save(&opts.out, &info, &net.valid())?;
-        // the optimiser state, stamped with its epoch last
-        let stamp = opts.out.join(OPTIMIZER_DIR).join("epoch.txt");
-        let _ = std::fs::remove_file(&stamp);
-        save_optimizer_state(&opts.out, &net, &optim)?;
-        crate::io::write_bytes_atomic(&stamp, format!("{}\n", epoch + 1).as_bytes())?;
+        save_checkpoint(&opts.out, &info, &net, &optim)?;
     }
     if info.epochs_done == tc.epochs && !info.precise_bn {
         net = precise_bn(net, &set, &cfg, &tc, &objects, with_attention, &ad, log);
