@@ -9,7 +9,7 @@ use ra6d::geometry::Mesh;
 use ra6d::image::RgbImage;
 use ra6d::io::{exr, mesh as mesh_io, png};
 use ra6d::metrics::eval::ObjectModel;
-use ra6d::metrics::{Metric, ModelPoints};
+use ra6d::metrics::Metric;
 use ra6d::report::annotate;
 use ra6d::report::render::{self as draw, PoseOverlay, Style, Verdict};
 use ra6d::report::sheet;
@@ -530,21 +530,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             continue;
         }
         let mesh = mesh_io::load_mesh(&ds.mesh_path(id))?;
-        let info = &ds.models[&id];
-        scorers.insert(
-            id,
-            ObjectModel {
-                obj_id: id,
-                name: ds.object_name(id),
-                diameter: info.diameter,
-                metric: if info.is_symmetric() {
-                    Metric::Adds
-                } else {
-                    Metric::Add
-                },
-                points: ModelPoints::new(mesh.vertices.clone()),
-            },
-        );
+        if let Some(m) = ObjectModel::of(&ds, id, mesh.vertices.clone(), false) {
+            scorers.insert(id, m);
+        }
         meshes.insert(id, mesh);
     }
     let inputs = Inputs {

@@ -30,6 +30,31 @@ pub struct ObjectModel {
     pub points: ModelPoints,
 }
 
+impl ObjectModel {
+    /// Object `id` of `ds` scored on `points` (mm): its name and diameter from the
+    /// dataset, ADD-S when `models_info.json` marks it symmetric or `symmetric` says so.
+    /// `None` when the dataset has no such object.
+    pub fn of(
+        ds: &crate::dataset::Dataset,
+        id: u32,
+        points: Vec<nalgebra::Point3<f64>>,
+        symmetric: bool,
+    ) -> Option<ObjectModel> {
+        let info = ds.models.get(&id)?;
+        Some(ObjectModel {
+            obj_id: id,
+            name: ds.object_name(id),
+            diameter: info.diameter,
+            metric: if info.is_symmetric() || symmetric {
+                Metric::Adds
+            } else {
+                Metric::Add
+            },
+            points: ModelPoints::new(points),
+        })
+    }
+}
+
 /// One ground-truth object instance.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GtInstance {
@@ -327,9 +352,13 @@ pub fn load_objects(
     req.objects
         .par_iter()
         .map(|&id| {
-            let info = ds.models.get(&id).ok_or_else(|| {
-                crate::Error::invalid(ds.models_info_path(), format!("\"{id}\""), "no such object")
-            })?;
+            if !ds.models.contains_key(&id) {
+                return Err(crate::Error::invalid(
+                    ds.models_info_path(),
+                    format!("\"{id}\""),
+                    "no such object",
+                ));
+            }
             let path = ds.mesh_path(id);
             let mesh = crate::io::mesh::load_mesh(&path)?;
             if mesh.vertices.is_empty() {
@@ -343,21 +372,9 @@ pub fn load_objects(
                 Some(n) => mesh.sample_vertices(n, req.seed),
                 None => mesh.vertices,
             };
-            let metric = if info.is_symmetric() || req.symmetric.contains(&id) {
-                Metric::Adds
-            } else {
-                Metric::Add
-            };
-            Ok((
-                id,
-                ObjectModel {
-                    obj_id: id,
-                    name: ds.object_name(id),
-                    diameter: info.diameter,
-                    metric,
-                    points: ModelPoints::new(pts),
-                },
-            ))
+            let model =
+                ObjectModel::of(ds, id, pts, req.symmetric.contains(&id)).expect("checked above");
+            Ok((id, model))
         })
         .collect()
 }

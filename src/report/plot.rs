@@ -118,7 +118,7 @@ fn density_bar<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     max: f64,
 ) -> DrawResult<(), DB> {
-    let (w, h) = area.dim_in_pixel();
+    let h = area.dim_in_pixel().1;
     let (top, bottom) = (52i32, h as i32 - 40);
     let x0 = 6i32;
     let bar_w = 14i32;
@@ -146,7 +146,6 @@ fn density_bar<DB: DrawingBackend>(
             (FONT_NAME, 12),
         ))?;
     }
-    let _ = w;
     Ok(())
 }
 
