@@ -254,6 +254,31 @@ struct StepSummary<'a> {
     command: String,
 }
 
+/// One summary row per step; `state` gives each step's word and wall time.
+fn summary_rows<'a>(
+    plan: &'a Plan,
+    out: &Path,
+    state: impl Fn(usize) -> (&'a str, Option<f64>),
+) -> Vec<StepSummary<'a>> {
+    plan.steps
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let (word, elapsed_s) = state(i);
+            StepSummary {
+                id: &s.id,
+                key: &s.key,
+                dir: plan.step_dir(out, i).display().to_string(),
+                state: word,
+                elapsed_s,
+                estimate_s: s.estimate_s,
+                note: s.note.as_deref(),
+                command: command_line(&plan.argv(out, i)),
+            }
+        })
+        .collect()
+}
+
 fn print_list(plan: &Plan, rows: &[StepSummary<'_>], format: Format) -> anyhow::Result<()> {
     let text = match format {
         Format::Json => {
@@ -298,28 +323,18 @@ fn print_dry_run(
     format: Format,
 ) -> anyhow::Result<()> {
     let states: Vec<StepState> = (0..plan.steps.len()).map(|i| plan.state(out, i)).collect();
-    let rows: Vec<StepSummary<'_>> = plan
-        .steps
-        .iter()
-        .enumerate()
-        .map(|(i, s)| StepSummary {
-            id: &s.id,
-            key: &s.key,
-            dir: plan.step_dir(out, i).display().to_string(),
-            state: if forced.contains(&i) {
-                "forced"
-            } else {
-                states[i].word()
-            },
-            elapsed_s: match &states[i] {
-                StepState::Done(r) => Some(r.elapsed_s),
-                _ => None,
-            },
-            estimate_s: s.estimate_s,
-            note: s.note.as_deref(),
-            command: command_line(&plan.argv(out, i)),
-        })
-        .collect();
+    let rows = summary_rows(plan, out, |i| {
+        let word = if forced.contains(&i) {
+            "forced"
+        } else {
+            states[i].word()
+        };
+        let elapsed = match &states[i] {
+            StepState::Done(r) => Some(r.elapsed_s),
+            _ => None,
+        };
+        (word, elapsed)
+    });
     if format == Format::Json {
         return print_list(plan, &rows, format);
     }
@@ -520,21 +535,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             ui.warn(format!("[{}/{n}] {}: failed", i + 1, plan.steps[i].id));
         }
     }
-    let rows: Vec<StepSummary<'_>> = plan
-        .steps
-        .iter()
-        .enumerate()
-        .map(|(i, s)| StepSummary {
-            id: &s.id,
-            key: &s.key,
-            dir: plan.step_dir(&out, i).display().to_string(),
-            state: outcome[i].unwrap_or(Outcome::NotRun).word(),
-            elapsed_s: elapsed[i],
-            estimate_s: s.estimate_s,
-            note: s.note.as_deref(),
-            command: command_line(&plan.argv(&out, i)),
-        })
-        .collect();
+    let rows = summary_rows(&plan, &out, |i| {
+        (outcome[i].unwrap_or(Outcome::NotRun).word(), elapsed[i])
+    });
     let summary = serde_json::json!({
         "schema_version": SCHEMA_VERSION,
         "plan": args.plan.display().to_string(),
