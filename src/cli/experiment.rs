@@ -446,7 +446,8 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
                 {
                     continue;
                 }
-                if let StepState::Done(rec) = plan.state(&out, i) {
+                let state = plan.state(&out, i);
+                if let StepState::Done(rec) = &state {
                     publish(&plan, &out, i)?;
                     ui.info(format!(
                         "[{}/{n}] {}: up to date ({} when it ran)",
@@ -463,7 +464,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
                 {
                     continue;
                 }
-                let partial = matches!(plan.state(&out, i), StepState::Partial);
+                let partial = matches!(state, StepState::Partial);
                 let est = plan.steps[i]
                     .estimate_s
                     .map(|e| format!(", estimate {}", duration(e)))
