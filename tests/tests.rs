@@ -9,12 +9,16 @@ mod util;
 mod bad_input;
 #[path = "suite/completion.rs"]
 mod completion;
+#[path = "suite/corpus.rs"]
+mod corpus;
 #[path = "suite/eval.rs"]
 mod eval;
 #[path = "suite/experiment.rs"]
 mod experiment;
 #[path = "suite/fog.rs"]
 mod fog;
+#[path = "suite/interrupt.rs"]
+mod interrupt;
 #[path = "suite/pose.rs"]
 mod pose;
 #[path = "suite/provenance.rs"]
@@ -27,6 +31,8 @@ mod reliability;
 mod render;
 #[path = "suite/sample_data.rs"]
 mod sample_data;
+#[path = "suite/scaling.rs"]
+mod scaling;
 #[path = "suite/synth.rs"]
 mod synth;
 #[path = "suite/table.rs"]

@@ -63,6 +63,18 @@ pub struct Args {
     /// Output format of the summary.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
+    /// Score only part I of N of the images (the split's image k, in (scene, image)
+    /// order, when k mod N = I), writing the part with --partial FILE for --merge.
+    #[arg(long, value_name = "I/N", default_value = "0/1")]
+    shard: ra6d::batch::Shard,
+    /// Write this shard's scored instances to FILE (JSON) instead of a summary, for
+    /// `ra6d eval --merge`.
+    #[arg(long, value_name = "FILE")]
+    partial: Option<PathBuf>,
+    /// Combine the shards' --partial files into the one-run summary: the same numbers bit
+    /// for bit (reads no dataset; --format and --errors apply).
+    #[arg(long, value_name = "FILE", num_args = 1.., conflicts_with_all = ["partial", "predictions"])]
+    merge: Vec<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -96,7 +108,32 @@ fn default_predictions(ds: &Path) -> anyhow::Result<Vec<PathBuf>> {
     Ok(v)
 }
 
+/// Reads the partials and merges them (`--merge`).
+fn merged(args: &Args) -> anyhow::Result<Vec<FileScore>> {
+    let mut parts = Vec::new();
+    for p in &args.merge {
+        let v: eval::EvalPartial = ra6d::dataset::bop::read_json(p)?;
+        parts.push((p.clone(), v));
+    }
+    let order: Vec<u32> = parts
+        .first()
+        .and_then(|(_, p)| p.settings.get("objects"))
+        .and_then(|v| serde_json::from_value(v.clone()).ok())
+        .unwrap_or_default();
+    Ok(eval::merge_partials(parts, &order)?)
+}
+
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
+    if !args.merge.is_empty() {
+        let scores = merged(&args)?;
+        return emit(&args, &scores, &ui);
+    }
+    if args.shard.count > 1 && args.partial.is_none() {
+        anyhow::bail!(ra6d::Error::Usage(format!(
+            "--shard {}/{}: a shard's part of the scores is written with --partial FILE and combined with --merge",
+            args.shard.index, args.shard.count
+        )));
+    }
     if !(args.threshold.is_finite() && args.threshold > 0.0) {
         anyhow::bail!(
             "--threshold: expected a positive fraction of the diameter, got {}",
@@ -160,7 +197,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         seed: args.seed,
         config: EvalConfig {
             threshold: args.threshold,
-            both_metrics: args.errors.is_some(),
+            both_metrics: args.errors.is_some() || args.partial.is_some(),
         },
     };
     let mut gt_warnings = Vec::new();
@@ -168,7 +205,24 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     for w in &gt_warnings {
         ui.warn(w);
     }
-    let targets = eval::select_targets(&ds.root, &args.split, all, args.min_visib)?;
+    let mut targets = eval::select_targets(&ds.root, &args.split, all, args.min_visib)?;
+    if args.shard.count > 1 {
+        let mut images: Vec<(u32, u32)> = targets
+            .scored
+            .iter()
+            .chain(&targets.ignored)
+            .map(|g| (g.scene_id, g.im_id))
+            .collect();
+        images.sort_unstable();
+        images.dedup();
+        let images = ra6d::dataset::shards::ImageShards::new(images);
+        let keep = |scene: u32, im: u32| images.keeps(args.shard, scene, im);
+        targets.scored.retain(|g| keep(g.scene_id, g.im_id));
+        targets.ignored.retain(|g| keep(g.scene_id, g.im_id));
+        for (_, estimates, _) in &mut inputs {
+            estimates.retain(|e| keep(e.scene_id, e.im_id));
+        }
+    }
     if !targets.ignored.is_empty() {
         ui.detail(format!(
             "{} GT instance(s) left out ({})",
@@ -178,7 +232,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     }
     let gts = &targets.scored;
     for id in &objects {
-        if args.objects.is_some() && !gts.iter().any(|g| g.obj_id == *id) {
+        if args.objects.is_some() && args.shard.count == 1 && !gts.iter().any(|g| g.obj_id == *id) {
             ui.warn(format!(
                 "object {} has no GT instance in split {}; left out",
                 ds.object_name(*id),
@@ -225,10 +279,35 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         }
         scores.push(s);
     }
+    if let Some(path) = &args.partial {
+        let settings = serde_json::json!({
+            "objects": objects,
+            "symmetric": req.symmetric,
+            "model_points": req.model_points,
+            "seed": req.seed,
+            "both_metrics": req.config.both_metrics,
+            "min_visib": args.min_visib,
+        });
+        let fp = results::gt_fingerprint(&ds, &args.split)?;
+        let part = eval::partial(args.shard, fp, settings, &models, &targets, &scores);
+        ra6d::io::write_bytes_atomic(path, (serde_json::to_string(&part)? + "\n").as_bytes())?;
+        ui.info(format!(
+            "wrote {} (shard {}/{}: {} GT instances; combine the shards with `ra6d eval --merge`)",
+            path.display(),
+            args.shard.index,
+            args.shard.count,
+            gts.len()
+        ));
+        return Ok(Status::Ok);
+    }
+    emit(&args, &scores, &ui)
+}
 
+/// Writes `--errors` and prints the summaries.
+fn emit(args: &Args, scores: &[FileScore], ui: &Ui) -> anyhow::Result<Status> {
     if let Some(err_path) = &args.errors {
         let mut w = csv::Writer::from_writer(Vec::new());
-        for s in &scores {
+        for s in scores {
             for r in &s.rows {
                 w.serialize(r)?;
             }

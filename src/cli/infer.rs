@@ -84,6 +84,11 @@ pub struct Args {
     /// name (e.g. `RA6D`, `FFB6D (aerosol)`).
     #[arg(long)]
     label: Option<String>,
+    /// Process only part I of N of the frames (frame k when k mod N = I), e.g. one task of
+    /// a Slurm array; the sidecar records the shard, and `ra6d merge` combines the N
+    /// parts into the one-run CSV and sidecar (docs/scaling.md).
+    #[arg(long, value_name = "I/N", default_value = "0/1")]
+    shard: ra6d::batch::Shard,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -167,6 +172,12 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             .collect::<Vec<_>>(),
         None => ds.frames(&args.split, &objects)?,
     };
+    let frames: Vec<_> = frames
+        .into_iter()
+        .enumerate()
+        .filter(|(k, _)| args.shard.keeps(*k))
+        .map(|(_, f)| f)
+        .collect();
     if frames.is_empty() {
         anyhow::bail!("no frames to process (objects {objects:?})");
     }
@@ -334,6 +345,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
                 "ms_per_object": r.ms_per_object,
             }),
         );
+    }
+    if let Some(r) = ra6d::dataset::shards::ShardRecord::of(args.shard, "infer") {
+        r.record(&mut sidecar);
     }
     sidecar.write(&out)?;
     let t = rep.mean;

@@ -13,6 +13,7 @@ mod fog;
 mod infer;
 mod inspect;
 mod keypoints;
+mod merge;
 mod progress;
 mod quality;
 mod refine;
@@ -98,6 +99,8 @@ enum Command {
     Quality(quality::Args),
     /// Refine pose estimates against the depth (robust ICP, weighted by 1 − attention).
     Refine(refine::Args),
+    /// Combine the shards (`--shard I/N`) of one infer or refine run into its results CSV.
+    Merge(merge::Args),
     /// Draw estimated and ground-truth poses over the RGB, with the attention map beside it.
     Render(render::Args),
 }
@@ -243,6 +246,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         Command::Agp(a) => agp::run(a, ui),
         Command::Quality(a) => quality::run(a, ui),
         Command::Refine(a) => refine::run(a, ui),
+        Command::Merge(a) => merge::run(a, ui),
         Command::Render(a) => render::run(a, ui),
     }
 }

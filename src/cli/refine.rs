@@ -59,6 +59,11 @@ pub struct Args {
     /// Estimate rotations that are not orthonormal are replaced by the nearest rotation.
     #[arg(long)]
     fix_rotations: bool,
+    /// Refine only part I of N of the images (the split's image k, in (scene, image)
+    /// order, when k mod N = I; estimates for images the split lacks go with part 0); the
+    /// sidecar records the shard, and `ra6d merge` combines the N parts (docs/scaling.md).
+    #[arg(long, value_name = "I/N", default_value = "0/1")]
+    shard: ra6d::batch::Shard,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -86,9 +91,18 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     } else {
         RotationCheck::Strict
     };
-    let set = results::read_estimates(&args.predictions, rotations)?;
+    let mut set = results::read_estimates(&args.predictions, rotations)?;
     for w in &set.warnings {
         ui.warn(w);
+    }
+    if args.shard.count > 1 {
+        let images = ra6d::dataset::shards::ImageShards::new(
+            ds.frames(&args.split, &[])?
+                .iter()
+                .map(|f| (f.scene.id, f.im_id)),
+        );
+        set.estimates
+            .retain(|e| images.keeps(args.shard, e.scene_id, e.im_id));
     }
     let side = Sidecar::read(&args.predictions)?;
     if let Some(s) = &side {
@@ -205,6 +219,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         if !p.as_os_str().is_empty() {
             std::fs::create_dir_all(p)?;
         }
+    }
+    if let Some(r) = ra6d::dataset::shards::ShardRecord::of(args.shard, "refine") {
+        r.record(&mut out_side);
     }
     results::write_estimates(&args.out, &rep.estimates)?;
     out_side.write(&args.out)?;

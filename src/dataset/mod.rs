@@ -9,6 +9,7 @@ pub mod bop;
 pub mod keypoints;
 pub mod provenance;
 pub mod results;
+pub mod shards;
 pub mod validate;
 
 use crate::error::{Error, Result};
@@ -419,13 +420,22 @@ fn read_dir_sorted(dir: &Path) -> Result<Vec<PathBuf>> {
 }
 
 fn list_scene_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
-    Ok(read_dir_sorted(dir)?
-        .into_iter()
-        .filter(|p| {
-            p.is_dir()
-                && p.file_name()
-                    .and_then(|n| n.to_str())
-                    .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
-        })
-        .collect())
+    let mut out = Vec::new();
+    for p in read_dir_sorted(dir)? {
+        let scene_name = p
+            .file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
+        if !scene_name {
+            continue;
+        }
+        // a scene's name that cannot be followed (a symlink loop, a dangling link) is a
+        // broken dataset, not an absent scene
+        match std::fs::metadata(&p) {
+            Ok(m) if m.is_dir() => out.push(p),
+            Ok(_) => {}
+            Err(e) => return Err(Error::io(&p, e)),
+        }
+    }
+    Ok(out)
 }

@@ -45,6 +45,18 @@ pub fn read_float_map(path: &Path) -> Result<FloatMap> {
     }
     let size = ImageSize::new(layer.size.width(), layer.size.height());
     let values: Vec<f32> = channels[0].sample_data.values_as_f32().collect();
+    // a map is a measurement: NaN or ±inf in one would reach every statistic downstream
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        let w = size.width.max(1);
+        return Err(Error::invalid(
+            path,
+            format!("pixel ({}, {})", i % w, i / w),
+            format!(
+                "{} is not a finite number (maps hold finite values)",
+                values[i]
+            ),
+        ));
+    }
     FloatMap::from_vec(size, values).map_err(|e| Error::malformed(path, "pixels", e))
 }
 

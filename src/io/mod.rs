@@ -164,8 +164,49 @@ pub fn read_bytes(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| Error::io(path, e))
 }
 
+/// Rewrites a safetensors file's JSON header with its keys in order: burn writes the
+/// `__metadata__` map in a hash order that changes from run to run, so that the same
+/// weights gave other bytes. The tensors and their offsets are untouched.
+fn canonical_safetensors_header(path: &Path) -> std::io::Result<()> {
+    fn sorted(v: serde_json::Value) -> serde_json::Value {
+        match v {
+            serde_json::Value::Object(m) => {
+                let b: std::collections::BTreeMap<String, serde_json::Value> =
+                    m.into_iter().map(|(k, v)| (k, sorted(v))).collect();
+                serde_json::to_value(b).unwrap_or_default()
+            }
+            other => other,
+        }
+    }
+    let bad = |m: &str| std::io::Error::new(std::io::ErrorKind::InvalidData, m.to_string());
+    let bytes = std::fs::read(path)?;
+    let n = bytes
+        .get(..8)
+        .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as usize)
+        .ok_or_else(|| bad("safetensors: no header length"))?;
+    let header = bytes
+        .get(8..8 + n)
+        .ok_or_else(|| bad("safetensors: header past the end"))?;
+    let v: serde_json::Value =
+        serde_json::from_slice(header).map_err(|e| bad(&format!("safetensors header: {e}")))?;
+    // serialise a BTreeMap: sorted whatever serde_json's Map keeps
+    let b: std::collections::BTreeMap<String, serde_json::Value> = match sorted(v) {
+        serde_json::Value::Object(m) => m.into_iter().collect(),
+        _ => return Err(bad("safetensors header: not an object")),
+    };
+    let mut h = serde_json::to_vec(&b).map_err(|e| bad(&e.to_string()))?;
+    while h.len() % 8 != 0 {
+        h.push(b' ');
+    }
+    let mut out = Vec::with_capacity(bytes.len());
+    out.extend((h.len() as u64).to_le_bytes());
+    out.extend(h);
+    out.extend(&bytes[8 + n..]);
+    std::fs::write(path, out)
+}
+
 /// Writes a burn module's weights as safetensors to `path` atomically (a temporary file
-/// beside it, mode 0644, then a rename).
+/// beside it, mode 0644, then a rename), its header in key order.
 pub fn write_safetensors_atomic<M: burn::store::ModuleSnapshot>(
     path: &Path,
     module: &M,
@@ -180,6 +221,7 @@ pub fn write_safetensors_atomic<M: burn::store::ModuleSnapshot>(
     module
         .save_into(&mut SafetensorsStore::from_file(&tmp).overwrite(true))
         .map_err(|e| Error::malformed(path, "weights", e))?;
+    canonical_safetensors_header(&tmp).map_err(|e| Error::io(path, e))?;
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;

@@ -286,9 +286,38 @@ fn score_group(
         .collect()
 }
 
+/// What a summary row says of an object besides its scores (kept in `eval --partial`
+/// files, so that `eval --merge` needs no meshes).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObjectMeta {
+    /// Object name.
+    pub name: String,
+    /// `add` or `adds`.
+    pub metric: Metric,
+    /// Diameter (mm).
+    pub diameter: f64,
+}
+
+/// The [`ObjectMeta`] of each object.
+pub fn metas(objects: &BTreeMap<u32, ObjectModel>) -> BTreeMap<u32, ObjectMeta> {
+    objects
+        .iter()
+        .map(|(id, o)| {
+            (
+                *id,
+                ObjectMeta {
+                    name: o.name.clone(),
+                    metric: o.metric,
+                    diameter: o.diameter,
+                },
+            )
+        })
+        .collect()
+}
+
 /// Per-object summaries of `rows`, in the order of `order` (ids), and their mean accuracy.
 pub fn summarize(
-    objects: &BTreeMap<u32, ObjectModel>,
+    objects: &BTreeMap<u32, ObjectMeta>,
     order: &[u32],
     rows: &[InstanceResult],
 ) -> (Vec<ObjectSummary>, f64) {
@@ -552,7 +581,7 @@ pub fn score(
         .copied()
         .filter(|id| gts.iter().any(|g| g.obj_id == *id))
         .collect();
-    let (objs, mean) = summarize(objects, &present, &rows);
+    let (objs, mean) = summarize(&metas(objects), &present, &rows);
     // estimates of instances left out are ignored, as BOP does, not "unmatched"
     let gt_keys: std::collections::HashSet<Key> = gts
         .iter()
@@ -578,6 +607,218 @@ pub fn score(
         },
         unmatched,
     }
+}
+
+/// Version of the `eval --partial` file.
+pub const PARTIAL_SCHEMA_VERSION: u32 = 1;
+
+/// What `eval --partial` writes for `eval --merge`: one shard's scored instances of every
+/// predictions file, and what the numbers depend on, so that the shards of one
+/// evaluation are recognised and merge into its summaries bit for bit (the rows are the
+/// one run's rows; JSON keeps every f64 exactly).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalPartial {
+    /// [`PARTIAL_SCHEMA_VERSION`].
+    pub schema_version: u32,
+    /// Always `ra6d-eval-partial`.
+    pub kind: String,
+    /// This part.
+    pub shard: usize,
+    /// Number of parts.
+    pub shards: usize,
+    /// The split scored.
+    pub split: String,
+    /// [`crate::dataset::results::gt_fingerprint`] of its ground truth.
+    pub gt_fingerprint: String,
+    /// Threshold as a fraction of the diameter.
+    pub threshold: f64,
+    /// The targets rule.
+    pub targets: String,
+    /// Everything else that changes an error: objects asked for (report order), objects
+    /// forced symmetric, the model-point sample and its seed, and both metrics per row.
+    pub settings: serde_json::Value,
+    /// Instances of this shard left out by the rule.
+    pub ignored_instances: usize,
+    /// The objects scored in this shard.
+    pub objects: BTreeMap<u32, ObjectMeta>,
+    /// One entry per predictions file, in the order given.
+    pub files: Vec<PartialFile>,
+}
+
+/// One predictions file's part of an [`EvalPartial`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartialFile {
+    /// The predictions file, as given.
+    pub predictions: String,
+    /// Its sidecar.
+    pub metadata: Option<serde_json::Map<String, serde_json::Value>>,
+    /// Estimates of this shard's images without a GT instance of a scored object.
+    pub unmatched: usize,
+    /// The scored instances of this shard.
+    pub rows: Vec<InstanceResult>,
+}
+
+/// The shard's partial of `scores` (as [`score`] made them on the shard's targets).
+pub fn partial(
+    shard: crate::batch::Shard,
+    gt_fingerprint: String,
+    settings: serde_json::Value,
+    objects: &BTreeMap<u32, ObjectModel>,
+    targets: &Targets,
+    scores: &[FileScore],
+) -> EvalPartial {
+    let first = scores.first().map(|s| &s.summary);
+    EvalPartial {
+        schema_version: PARTIAL_SCHEMA_VERSION,
+        kind: "ra6d-eval-partial".into(),
+        shard: shard.index,
+        shards: shard.count,
+        split: first.map(|s| s.split.clone()).unwrap_or_default(),
+        gt_fingerprint,
+        threshold: first.map_or(0.0, |s| s.threshold),
+        targets: targets.rule.clone(),
+        settings,
+        ignored_instances: targets.ignored.len(),
+        objects: metas(objects),
+        files: scores
+            .iter()
+            .map(|s| PartialFile {
+                predictions: s.summary.predictions.clone(),
+                metadata: s.summary.metadata.clone(),
+                unmatched: s.unmatched,
+                rows: s.rows.clone(),
+            })
+            .collect(),
+    }
+}
+
+/// Merges the shards' partials (any order) into the one run's scores: every shard once,
+/// all of one evaluation (split, ground truth, threshold, rule, settings, files). `order`
+/// is the report order of the objects (`settings.objects`). Errors name the file and the
+/// field.
+pub fn merge_partials(
+    parts: Vec<(std::path::PathBuf, EvalPartial)>,
+    order: &[u32],
+) -> crate::Result<Vec<FileScore>> {
+    use crate::Error;
+    let Some((p0, first)) = parts.first() else {
+        return Err(Error::setting("--merge", "no partial files"));
+    };
+    let mut seen: Vec<Option<&std::path::Path>> = vec![None; first.shards];
+    let mut objects: BTreeMap<u32, ObjectMeta> = BTreeMap::new();
+    let mut ignored = 0;
+    for (path, p) in &parts {
+        if p.kind != "ra6d-eval-partial" || p.schema_version != PARTIAL_SCHEMA_VERSION {
+            return Err(Error::invalid(
+                path,
+                "kind",
+                format!(
+                    "not an eval partial of schema {PARTIAL_SCHEMA_VERSION} (got {} {})",
+                    p.kind, p.schema_version
+                ),
+            ));
+        }
+        let same = |field: &str, a: String, b: String| {
+            if a == b {
+                Ok(())
+            } else {
+                Err(Error::invalid(
+                    path,
+                    field,
+                    format!(
+                        "{b}, but {} has {a}: not shards of one evaluation",
+                        p0.display()
+                    ),
+                ))
+            }
+        };
+        same("shards", first.shards.to_string(), p.shards.to_string())?;
+        same("split", first.split.clone(), p.split.clone())?;
+        same(
+            "gt_fingerprint",
+            first.gt_fingerprint.clone(),
+            p.gt_fingerprint.clone(),
+        )?;
+        same(
+            "threshold",
+            first.threshold.to_string(),
+            p.threshold.to_string(),
+        )?;
+        same("targets", first.targets.clone(), p.targets.clone())?;
+        same(
+            "settings",
+            first.settings.to_string(),
+            p.settings.to_string(),
+        )?;
+        let names = |q: &EvalPartial| -> String {
+            let v: Vec<&str> = q.files.iter().map(|f| f.predictions.as_str()).collect();
+            v.join(", ")
+        };
+        same("files", names(first), names(p))?;
+        if p.shard >= p.shards {
+            return Err(Error::invalid(
+                path,
+                "shard",
+                format!("{} of {} parts", p.shard, p.shards),
+            ));
+        }
+        if let Some(other) = seen[p.shard] {
+            return Err(Error::invalid(
+                path,
+                "shard",
+                format!(
+                    "shard {}/{} again (also {})",
+                    p.shard,
+                    p.shards,
+                    other.display()
+                ),
+            ));
+        }
+        seen[p.shard] = Some(path);
+        ignored += p.ignored_instances;
+        objects.extend(p.objects.iter().map(|(k, v)| (*k, v.clone())));
+    }
+    if let Some(k) = seen.iter().position(Option::is_none) {
+        return Err(Error::invalid(
+            p0,
+            "shard",
+            format!(
+                "shard {k}/{} is missing (give all {} partial files)",
+                first.shards, first.shards
+            ),
+        ));
+    }
+    let present: Vec<u32> = order
+        .iter()
+        .copied()
+        .filter(|id| objects.contains_key(id))
+        .collect();
+    let mut out = Vec::new();
+    for (i, f) in first.files.iter().enumerate() {
+        let mut rows: Vec<InstanceResult> = parts
+            .iter()
+            .flat_map(|(_, p)| p.files[i].rows.iter().cloned())
+            .collect();
+        rows.sort_by_key(|r| (r.scene_id, r.im_id, r.obj_id, r.gt_index));
+        let unmatched = parts.iter().map(|(_, p)| p.files[i].unmatched).sum();
+        let (objs, mean) = summarize(&objects, &present, &rows);
+        out.push(FileScore {
+            rows,
+            summary: EvalSummary {
+                schema_version: SCHEMA_VERSION,
+                predictions: f.predictions.clone(),
+                split: first.split.clone(),
+                threshold: first.threshold,
+                targets: first.targets.clone(),
+                ignored_instances: ignored,
+                objects: objs,
+                mean_accuracy: mean,
+                metadata: f.metadata.clone(),
+            },
+            unmatched,
+        });
+    }
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -646,7 +887,7 @@ mod tests {
         assert!(!rows[1].correct);
         assert_eq!(rows[2].error_mm, None);
         assert!(!rows[2].correct);
-        let (s, mean) = summarize(&objs, &[6], &rows);
+        let (s, mean) = summarize(&metas(&objs), &[6], &rows);
         assert_eq!((s[0].n, s[0].correct, s[0].missing), (3, 1, 1));
         assert!((mean - 1.0 / 3.0).abs() < 1e-12);
     }

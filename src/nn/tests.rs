@@ -692,9 +692,9 @@ fn optimizer_state_round_trips_through_a_checkpoint() {
         net = step(net, &mut opt, &ad);
         if split {
             let dir = tempfile::tempdir().unwrap();
-            super::train::save_optimizer_state(dir.path(), &net, &opt).unwrap();
+            super::train::save_optimizer_state(dir.path(), 1, &net, &opt).unwrap();
             let fresh = PoseNet::new(&cfg, 10, 2, &ad);
-            let (n2, o2) = super::train::load_optimizer_state(dir.path(), fresh).unwrap();
+            let (n2, o2) = super::train::load_optimizer_state(dir.path(), 1, fresh).unwrap();
             net = n2;
             opt = if fresh_moments {
                 AdamConfig::new().init()

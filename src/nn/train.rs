@@ -579,14 +579,10 @@ fn start_network(
         info.epochs_done = prev.epochs_done;
         info.history = prev.history;
         info.precise_bn = prev.precise_bn;
-        // Adam's moments, when the checkpoint's optimiser state is of the same epoch
-        let stamp = opts.out.join(OPTIMIZER_DIR).join("epoch.txt");
-        let same_epoch = std::fs::read_to_string(&stamp)
-            .ok()
-            .and_then(|t| t.trim().parse::<usize>().ok())
-            == Some(info.epochs_done);
-        let n = if same_epoch {
-            let (n, o) = load_optimizer_state(&opts.out, n)?;
+        // Adam's moments (and the weights they go with), when the checkpoint has the
+        // optimiser state of its epoch
+        let n = if optimizer_state_exists(&opts.out, info.epochs_done) {
+            let (n, o) = load_optimizer_state(&opts.out, info.epochs_done, n)?;
             resumed_optim = Some(o);
             log(&format!(
                 "resuming after epoch {} with Adam's moments",
@@ -730,11 +726,15 @@ fn save_checkpoint(
     net: &PoseNet,
     optim: &burn::optim::ModuleOptimizer,
 ) -> Result<()> {
+    // The order makes a kill at any moment resumable to the same end: first this epoch's
+    // optimiser state beside the last one's, then the model, whose config.json (written
+    // after the weights) is the commit point, then the old state goes. Until config.json
+    // says epoch k, the state of k − 1 is there, and its weights replace whatever
+    // model.safetensors holds.
+    save_optimizer_state(out, info.epochs_done, net, optim)?;
     model::save(out, info, &net.valid())?;
-    let stamp = out.join(OPTIMIZER_DIR).join("epoch.txt");
-    let _ = std::fs::remove_file(&stamp);
-    save_optimizer_state(out, net, optim)?;
-    crate::io::write_bytes_atomic(&stamp, format!("{}\n", info.epochs_done).as_bytes())
+    remove_other_optimizer_states(out, info.epochs_done);
+    Ok(())
 }
 
 /// Trains a model and writes its directory after every epoch. `log` receives one line
@@ -987,19 +987,55 @@ pub fn train(
 /// The folder of a checkpoint's optimiser state inside a model directory.
 pub const OPTIMIZER_DIR: &str = "optimizer";
 
-/// Writes Adam's state beside a checkpoint: the weights again as burnpack (which keeps
-/// the parameter ids the moments are keyed by; safetensors does not) and the optimiser
-/// record, each written to a temporary name and renamed.
+/// The files of epoch `epoch`'s optimiser state: the weights again as burnpack (which
+/// keeps the parameter ids Adam's moments are keyed by; safetensors does not) and Adam's
+/// record. Checkpoints made before the epoch was in the names have `weights.bpk`,
+/// `adam.bpk` and `epoch.txt` (the epoch, written last).
+fn optimizer_files(dir: &std::path::Path, epoch: usize) -> [std::path::PathBuf; 2] {
+    let d = dir.join(OPTIMIZER_DIR);
+    let legacy = std::fs::read_to_string(d.join("epoch.txt"))
+        .ok()
+        .and_then(|t| t.trim().parse::<usize>().ok())
+        == Some(epoch);
+    let named = [
+        d.join(format!("weights-{epoch}.bpk")),
+        d.join(format!("adam-{epoch}.bpk")),
+    ];
+    if legacy && !named.iter().all(|p| p.exists()) {
+        [d.join("weights.bpk"), d.join("adam.bpk")]
+    } else {
+        named
+    }
+}
+
+/// Whether `dir` holds the whole optimiser state of epoch `epoch`.
+pub fn optimizer_state_exists(dir: &std::path::Path, epoch: usize) -> bool {
+    optimizer_files(dir, epoch).iter().all(|p| p.exists())
+}
+
+/// Writes epoch `epoch`'s optimiser state ([`optimizer_files`]), each file under a
+/// temporary name and renamed, beside any other epoch's.
 pub fn save_optimizer_state(
     dir: &std::path::Path,
+    epoch: usize,
     net: &PoseNet,
     optim: &burn::optim::ModuleOptimizer,
 ) -> Result<()> {
     use burn::store::{BurnpackStore, ModuleSnapshot};
     let d = dir.join(OPTIMIZER_DIR);
     std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
-    let (w, o) = (d.join("weights.bpk"), d.join("adam.bpk"));
+    let w = d.join(format!("weights-{epoch}.bpk"));
+    let o = d.join(format!("adam-{epoch}.bpk"));
     let (wt, ot) = (d.join(".weights.bpk.tmp"), d.join(".adam.bpk.tmp"));
+    // what a killed run left half-written (the optimiser's own writer adds a suffix)
+    if let Ok(rd) = std::fs::read_dir(&d) {
+        for e in rd.flatten() {
+            let n = e.file_name().to_string_lossy().into_owned();
+            if n.starts_with(".weights.bpk.tmp") || n.starts_with(".adam.bpk.tmp") {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
     net.valid()
         .save_into(
             &mut BurnpackStore::from_file(&wt)
@@ -1014,16 +1050,32 @@ pub fn save_optimizer_state(
     std::fs::rename(&ot, &o).map_err(|e| Error::io(&o, e))
 }
 
-/// Reads what [`save_optimizer_state`] wrote into `net` (weights and parameter ids) and a
-/// fresh Adam.
+/// Removes every optimiser state but epoch `keep`'s (and the old unnumbered layout).
+fn remove_other_optimizer_states(dir: &std::path::Path, keep: usize) {
+    let d = dir.join(OPTIMIZER_DIR);
+    let mine = [format!("weights-{keep}.bpk"), format!("adam-{keep}.bpk")];
+    let Ok(rd) = std::fs::read_dir(&d) else {
+        return;
+    };
+    for e in rd.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let state = name.ends_with(".bpk") || name == "epoch.txt";
+        if state && !mine.contains(&name) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
+/// Reads epoch `epoch`'s optimiser state ([`save_optimizer_state`]): its weights into
+/// `net` (values and parameter ids) and Adam.
 pub fn load_optimizer_state(
     dir: &std::path::Path,
+    epoch: usize,
     mut net: PoseNet,
 ) -> Result<(PoseNet, burn::optim::ModuleOptimizer)> {
     use burn::optim::AdamConfig;
     use burn::store::{BurnpackStore, ModuleSnapshot};
-    let d = dir.join(OPTIMIZER_DIR);
-    let (w, o) = (d.join("weights.bpk"), d.join("adam.bpk"));
+    let [w, o] = optimizer_files(dir, epoch);
     // read into memory: the next checkpoint replaces these files
     let bytes = |p: &std::path::Path| -> Result<burn::tensor::Bytes> {
         Ok(burn::tensor::Bytes::from_bytes_vec(

@@ -12,6 +12,15 @@ pub struct Out {
 }
 
 impl Out {
+    /// The exit status and output of a finished process.
+    pub fn of(o: std::process::Output) -> Out {
+        Out {
+            code: o.status.code().unwrap_or(-1),
+            stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
+            stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
+        }
+    }
+
     /// Asserts the exit status, showing the output when it differs.
     pub fn expect_code(&self, code: i32) -> &Self {
         assert_eq!(
@@ -31,11 +40,7 @@ pub fn ra6d_in(cwd: Option<&Path>, args: &[&str]) -> Out {
         cmd.current_dir(d);
     }
     let o = cmd.output().expect("run ra6d");
-    Out {
-        code: o.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
-    }
+    Out::of(o)
 }
 
 /// Runs `ra6d args…`.
@@ -84,4 +89,33 @@ pub fn assert_same_tree(a: &Path, b: &Path) {
             f.display()
         );
     }
+}
+
+/// Runs `ra6d args…` (arguments that need not be text).
+pub fn ra6d_os(args: &[&std::ffi::OsStr]) -> Out {
+    let o = Command::new(env!("CARGO_BIN_EXE_ra6d"))
+        .args(args)
+        .output()
+        .expect("run ra6d");
+    Out::of(o)
+}
+
+/// Runs `ra6d args…` under an address-space limit of `bytes` (`ulimit -v`), so that a
+/// reader that allocates by a declared count fails the test instead of the machine.
+pub fn ra6d_limited(bytes: u64, args: &[&str]) -> Out {
+    let quoted: Vec<String> = args
+        .iter()
+        .map(|a| format!("'{}'", a.replace('\'', "'\\''")))
+        .collect();
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "ulimit -v {}; exec '{}' {}",
+            bytes / 1024,
+            env!("CARGO_BIN_EXE_ra6d"),
+            quoted.join(" ")
+        ))
+        .output()
+        .expect("run ra6d under ulimit");
+    Out::of(o)
 }
