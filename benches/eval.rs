@@ -1,6 +1,6 @@
 //! Criterion bench of the scoring core: ADD and ADD-S of 10,000 estimates against an
 //! ~8,000-vertex mesh (the numbers in docs/benchmarks.md). The side-by-side comparison
-//! with numpy + scipy's cKDTree (bop_toolkit's method) is `benches/eval_vs_numpy.py`.
+//! with numpy + scipy's cKDTree (bop_toolkit's method) is `benches/reference/eval_vs_numpy.py`.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nalgebra::{Point3, Rotation3, Unit, Vector3};
@@ -11,7 +11,7 @@ use ra6d::metrics::{Metric, ModelPoints};
 use rand::{Rng, SeedableRng};
 use std::collections::BTreeMap;
 
-/// The same lumpy sphere as benches/eval_vs_numpy.py: 90 × 90 = 8,100 vertices.
+/// The same lumpy sphere as benches/reference/eval_vs_numpy.py: 90 × 90 = 8,100 vertices.
 fn lumpy_sphere() -> Vec<Point3<f64>> {
     let mut v = Vec::new();
     for i in 0..90 {

@@ -1,6 +1,6 @@
 //! Criterion bench of the per-pixel Spearman of `ra6d correlate` (counting-sort error
 //! ranks, radix-sorted attention, one scan). With `RA6D_SPEARMAN_ARRAYS=DIR` it reads the
-//! arrays written by `benches/spearman_vs_scipy.py` (att.f32, err.u16) and prints ρ, so
+//! arrays written by `benches/reference/spearman_vs_scipy.py` (att.f32, err.u16) and prints ρ, so
 //! that the result and the time can be compared with scipy's on the same data; without
 //! it, 10 M synthetic samples.
 

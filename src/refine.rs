@@ -141,6 +141,11 @@ impl RefineModel {
             normals,
         })
     }
+
+    /// The surface samples (model frame, mm) and their unit normals.
+    pub fn samples(&self) -> (&[Point3<f64>], &[Vector3<f64>]) {
+        (&self.points, &self.normals)
+    }
 }
 
 /// The frame a refinement fits against.
@@ -265,6 +270,17 @@ impl SceneCloud {
             tree,
         })
     }
+}
+
+/// The depth readings (mm, camera frame) that [`refine`] fits an estimate at `pose`
+/// against, as it back-projects them; `None` when the model projects outside the image.
+/// For comparisons with other ICPs on the same points (benches/reference/refine.py).
+pub fn scene_points(
+    model: &RefineModel,
+    pose: &Pose,
+    f: &RefineFrame<'_>,
+) -> Option<Vec<[f64; 3]>> {
+    SceneCloud::around(model, pose, f).map(|s| s.points)
 }
 
 /// The visible model samples under `pose` that land on a depth reading, each with its

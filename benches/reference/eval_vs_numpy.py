@@ -2,29 +2,40 @@
 """Side-by-side benchmark: `ra6d eval` against bop_toolkit's method in numpy + scipy.
 
 Builds a BOP dataset with one symmetric object (an ~8,000-vertex lumpy sphere, mm),
-10,000 GT instances and one estimate each (GT perturbed by a few degrees / mm), then times
+10,000 GT instances and one estimate each (GT perturbed by a few degrees / mm), then, in
+one run, times
   * ra6d:      `target/release/ra6d eval --errors …` (whole command: JSON, PLY, CSV
-               parsing, both ADD and ADD-S for every instance, output);
+               parsing, both ADD and ADD-S for every instance, output), on all cores and
+               on one (RAYON_NUM_THREADS=1);
   * reference: bop_toolkit's `add` and `adi` per estimate (numpy transform, a
                scipy.spatial.cKDTree built over the estimate-posed points per estimate,
-               queried with the GT-posed points), timing only the metric loop.
+               queried with the GT-posed points), one thread, timing only the metric loop.
 Checks that both give the same per-instance errors, and prints the medians and the
-ratio. Usage (after `cargo build --release`):
+ratios (and a ROW line for run_all.sh). Installs its own numpy/scipy (setup.sh). Usage
+(after `cargo build --release`):
 
-    python3 benches/eval_vs_numpy.py [--estimates 10000] [--repeats 3] [--keep DIR]
+    python3 benches/reference/eval_vs_numpy.py [--estimates 10000] [--repeats 3] [--keep DIR]
 """
-import argparse
-import json
 import os
-import shutil
-import statistics
-import subprocess
 import sys
-import tempfile
-import time
 
-import numpy as np
-from scipy import spatial
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _venv  # noqa: E402
+
+if __name__ == "__main__":
+    _venv.ensure()
+import _common as C  # noqa: E402
+
+C.single_thread_reference()
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import shutil  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+from scipy import spatial  # noqa: E402
 
 
 def lumpy_sphere(n_lat=90, n_lon=90, r=80.0):
@@ -106,7 +117,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--estimates", type=int, default=10000)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--binary", default="target/release/ra6d")
+    ap.add_argument("--binary", default=C.ra6d_bin())
     ap.add_argument("--keep", help="keep the dataset here")
     ap.add_argument("--no-reference", action="store_true", help="time ra6d only")
     a = ap.parse_args()
@@ -116,38 +127,48 @@ def main():
     if os.path.exists(root) and a.keep:
         shutil.rmtree(root)
     gts, ests = write_dataset(root, pts, a.estimates, rng)
-    print(f"{len(pts)} vertices, {len(ests)} estimates, dataset in {root}", file=sys.stderr)
+    C.log(f"{len(pts)} vertices, {len(ests)} estimates, dataset in {root}")
 
-    ra6d_times = []
+    cmd = [a.binary, "-q", "eval", "--dataset", root, "--predictions", f"{root}/predictions.csv",
+           "--errors", f"{root}/errors.csv", "--format", "json"]
+    ra6d_times = {C.CORES: [], "1": []}
     for _ in range(a.repeats):
-        t0 = time.perf_counter()
-        subprocess.run([a.binary, "-q", "eval", "--dataset", root, "--predictions", f"{root}/predictions.csv",
-                        "--errors", f"{root}/errors.csv", "--format", "json"], check=True, stdout=subprocess.DEVNULL)
-        ra6d_times.append(time.perf_counter() - t0)
-
+        for th in ra6d_times:
+            ra6d_times[th].append(C.run(cmd, threads=th)[0])
+    C.log(f"ra6d eval: {ra6d_times}")
     if a.no_reference:
-        print(json.dumps({"ra6d_s": ra6d_times, "ra6d_median_s": statistics.median(ra6d_times),
-                          "threads": os.environ.get("RAYON_NUM_THREADS", "all cores")}, indent=1))
+        print(json.dumps({"ra6d_s": ra6d_times}, indent=1))
         return
     ref_times = []
     for _ in range(a.repeats):
         t0 = time.perf_counter()
         ref = [(bop_add(Re, te, R, t, pts), bop_adi(Re, te, R, t, pts)) for (R, t), (Re, te) in zip(gts, ests)]
         ref_times.append(time.perf_counter() - t0)
+        C.log(f"numpy + scipy: {ref_times[-1]:.1f} s")
 
     rows = open(f"{root}/errors.csv").read().splitlines()[1:]
     ours = [(float(r.split(",")[3]), float(r.split(",")[4])) for r in rows]
     d_add = max(abs(x[0] - y[0]) for x, y in zip(ours, ref))
     d_adds = max(abs(x[1] - y[1]) for x, y in zip(ours, ref))
-    r_med, n_med = statistics.median(ra6d_times), statistics.median(ref_times)
+    r2, r1, n_med = C.med(ra6d_times[C.CORES]), C.med(ra6d_times["1"]), C.med(ref_times)
     result = {
         "vertices": len(pts), "estimates": len(ests), "repeats": a.repeats,
         "ra6d_s": ra6d_times, "numpy_scipy_s": ref_times,
-        "ra6d_median_s": r_med, "numpy_scipy_median_s": n_med, "ratio": n_med / r_med,
+        "ratio_all_cores": n_med / r2, "ratio_one_thread": n_med / r1,
         "max_abs_diff_add_mm": d_add, "max_abs_diff_adds_mm": d_adds,
-        "threads": os.environ.get("RAYON_NUM_THREADS", "all cores"),
     }
     print(json.dumps(result, indent=1))
+    C.emit({
+        "what": f"`eval`: ADD + ADD-S of {len(ests):,} estimates, {len(pts):,}-vertex mesh",
+        "ra6d": f"{C.fmt_s(r2)} ({C.CORES} threads; {C.runs(ra6d_times[C.CORES])}); "
+                f"{C.fmt_s(r1)} (1 thread; {C.runs(ra6d_times['1'])})",
+        "reference": f"numpy + scipy cKDTree, 1 thread: {C.fmt_s(n_med)} ({C.runs(ref_times)})",
+        "ratio": f"**{n_med / r2:.1f}×** ({C.CORES} threads), {n_med / r1:.1f}× (1 thread); "
+                 f"errors agree to {max(d_add, d_adds):.1e} mm",
+        "goal": "≥ 20×",
+        "met": "yes" if n_med / r2 >= 20 else "no",
+        "command": f"`python3 benches/reference/eval_vs_numpy.py --estimates {a.estimates} --repeats {a.repeats}`",
+    })
     if not a.keep:
         shutil.rmtree(root)
 
