@@ -30,7 +30,8 @@
 //!
 //! In `run` (a string split at whitespace, or an array of arguments), `{out}` is the
 //! step's own folder, `{ID}` the folder of an earlier step (which makes this step depend
-//! on it), `{NAME}` a `[vars]` value. A step's key is a hash of its arguments with every
+//! on it), `{NAME}` a `[vars]` value, `{cache}` a folder every step shares (`OUT/cache`,
+//! for stores that do not change a step's outputs, such as `train --dehaze-cache`). A step's key is a hash of its arguments with every
 //! `{ID}` replaced by that step's key: change a setting and that step and everything
 //! downstream run again, under new folders; the old ones stay. Inputs from outside the
 //! plan (a shipped model, an existing dataset) enter the key by their path only.
@@ -88,6 +89,9 @@ enum Piece {
     Text(String),
     /// The step's own folder.
     Out,
+    /// The folder every step shares, `<out>/cache`: for stores whose content does not
+    /// change a step's outputs (`train --dehaze-cache {cache}/dehaze`).
+    Cache,
     /// The folder of step `i` (an earlier one).
     Step(usize),
 }
@@ -224,11 +228,11 @@ impl Plan {
         let mut vars = BTreeMap::new();
         for (name, v) in &file.vars {
             let field = format!("vars.{name}");
-            if !valid_id(name) || name == "out" {
+            if !valid_id(name) || name == "out" || name == "cache" {
                 return Err(Error::invalid(
                     path,
                     field,
-                    "a name of letters, digits, `-`, `_` or `.`, and not `out`",
+                    "a name of letters, digits, `-`, `_` or `.`, and not `out` or `cache`",
                 ));
             }
             let t = var_text(v).ok_or_else(|| {
@@ -244,12 +248,12 @@ impl Plan {
         let mut published: BTreeMap<String, String> = BTreeMap::new();
         for (k, sf) in file.steps.iter().enumerate() {
             let field = |f: &str| format!("step[{}].{f}", k + 1);
-            if !valid_id(&sf.id) || sf.id == "out" {
+            if !valid_id(&sf.id) || sf.id == "out" || sf.id == "cache" {
                 return Err(Error::invalid(
                     path,
                     field("id"),
                     format!(
-                        "`{}`: expected letters, digits, `-`, `_` or `.` (not `out`)",
+                        "`{}`: expected letters, digits, `-`, `_` or `.` (not `out` or `cache`)",
                         sf.id
                     ),
                 ));
@@ -292,6 +296,7 @@ impl Plan {
                     match p {
                         Raw::Text(t) => out.push(Piece::Text(t)),
                         Raw::Name(n) if n == "out" => out.push(Piece::Out),
+                        Raw::Name(n) if n == "cache" => out.push(Piece::Cache),
                         Raw::Name(n) => {
                             if let Some(&i) = ids.get(&n) {
                                 if !deps.contains(&i) {
@@ -404,6 +409,7 @@ impl Plan {
                     .map(|p| match p {
                         Piece::Text(t) => t.clone(),
                         Piece::Out => self.step_dir(out, i).display().to_string(),
+                        Piece::Cache => out.join("cache").display().to_string(),
                         Piece::Step(j) => self.step_dir(out, *j).display().to_string(),
                     })
                     .collect::<String>()
@@ -519,6 +525,7 @@ fn step_key(
             match p {
                 Piece::Text(t) => canon.push_str(&t.replace('\\', "\\\\").replace('{', "\\{")),
                 Piece::Out => canon.push_str("{out}"),
+                Piece::Cache => canon.push_str("{cache}"),
                 Piece::Step(j) => canon.push_str(&format!("{{step {}}}", earlier[*j].key)),
             }
         }

@@ -8,6 +8,7 @@
 //! Both priors restore J = (I − A)/max(t, t0) + A and give attention = 1 − t (high =
 //! more aerosol = less reliable depth). Arrays in, structs out: no files.
 
+pub mod cache;
 pub mod filters;
 pub mod net;
 pub mod priors;
@@ -48,6 +49,17 @@ impl Restorer {
             Restorer::Dcp(p) => dcp(img, p),
             Restorer::Cap(p) => cap(img, p),
         }
+    }
+
+    /// What the restorations are a function of: the learned model's weights and
+    /// architecture, or the prior and its parameters (FNV-1a 64).
+    pub fn fingerprint(&self) -> u64 {
+        let text = match self {
+            Restorer::Net(n) => format!("net {:016x}", n.fingerprint),
+            Restorer::Dcp(p) => format!("dcp {}", serde_json::to_string(p).unwrap_or_default()),
+            Restorer::Cap(p) => format!("cap {}", serde_json::to_string(p).unwrap_or_default()),
+        };
+        crate::io::fnv1a64(text.as_bytes())
     }
 }
 

@@ -927,6 +927,9 @@ pub struct Dehazer {
     dev: Device,
     /// The model's `config.json`.
     pub info: ModelInfo,
+    /// FNV-1a 64 of the weights file and the architecture: what the restorations of
+    /// [`super::cache::DehazeCache`] are keyed by.
+    pub fingerprint: u64,
 }
 
 impl std::fmt::Debug for Dehazer {
@@ -940,7 +943,19 @@ impl Dehazer {
     pub fn load(dir: &std::path::Path) -> crate::Result<Dehazer> {
         let dev = Device::flex();
         let (info, net) = load_net(dir, &dev)?;
-        Ok(Dehazer { net, dev, info })
+        let mut bytes = crate::io::read_bytes(&dir.join("model.safetensors"))?;
+        bytes.extend_from_slice(
+            serde_json::to_string(&info.net)
+                .unwrap_or_default()
+                .as_bytes(),
+        );
+        let fingerprint = crate::io::fnv1a64(&bytes);
+        Ok(Dehazer {
+            net,
+            dev,
+            info,
+            fingerprint,
+        })
     }
 
     /// Restores one image: restored RGB and attention map. The image is padded by edge

@@ -116,6 +116,12 @@ pub struct Args {
     /// Continue from the checkpoint in MODEL_DIR.
     #[arg(long)]
     resume: bool,
+    /// Students: keep the restored images and attention maps in DIR (keyed by the
+    /// dehazer and the exact input image), so that the next training on the same frames
+    /// — the other stage, a resumed run, another student of a study — reads them
+    /// instead of dehazing again. About 0.5 MB a frame at the crop network's scale.
+    #[arg(long, value_name = "DIR")]
+    dehaze_cache: Option<PathBuf>,
     /// Crop presets: the first stage of the two-stage model, a whole-frame model of the
     /// same role (`--preset localiser`), copied into MODEL_DIR/localiser/ when the
     /// training ends, so that one MODEL_DIR holds both stages.
@@ -259,6 +265,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         teacher: args.teacher.clone(),
         dehaze,
         resume: args.resume,
+        dehaze_cache: args.dehaze_cache.clone(),
         max_frames: args.max_frames,
         out: args.out.clone(),
         device: args.device.clone(),

@@ -41,6 +41,8 @@ pub struct TrainOptions {
     pub dehaze: Option<DehazeSpec>,
     /// Continue from the checkpoint in `out`.
     pub resume: bool,
+    /// A [`crate::attention::cache::DehazeCache`] folder for the students' restorations.
+    pub dehaze_cache: Option<PathBuf>,
     /// Use at most this many frames (0: all).
     pub max_frames: usize,
     /// Model directory to write.
@@ -103,13 +105,22 @@ pub(crate) fn load_views(
     Ok((clean, aer))
 }
 
+/// How a student's aerosol frames are dehazed at load.
+#[derive(Clone, Copy)]
+struct Dehazing<'a> {
+    restorer: &'a Restorer,
+    /// Keep the raw aerosol RGB (attention only).
+    raw_rgb: bool,
+    cache: Option<&'a crate::attention::cache::DehazeCache>,
+}
+
 fn load_frames(
     frames: &[FrameRef],
     objects: &ObjectSet,
     scale: f64,
     want_clean: bool,
     want_aerosol: bool,
-    aerosol: Option<(&Restorer, bool)>,
+    aerosol: Option<Dehazing>,
     completion: Option<super::config::DepthCompletion>,
 ) -> Result<Vec<TrainFrame>> {
     use rayon::prelude::*;
@@ -124,9 +135,12 @@ fn load_frames(
         .map(|f| {
             let k = f.camera.intrinsics_of(&f.scene.camera_path(), f.im_id)?;
             let (clean, mut aer) = load_views(f, scale, want_clean, want_aerosol)?;
-            if let (Some(v), Some((dh, raw_rgb))) = (aer.as_mut(), aerosol) {
-                let d = dh.run(&v.image);
-                if !raw_rgb {
+            if let (Some(v), Some(dh)) = (aer.as_mut(), aerosol) {
+                let d = match dh.cache {
+                    Some(c) => c.run(dh.restorer, &v.image)?,
+                    None => dh.restorer.run(&v.image),
+                };
+                if !dh.raw_rgb {
                     v.image = d.restored;
                 }
                 v.attention = Some(d.attention);
@@ -794,16 +808,34 @@ pub fn train(
         opts.split
     ));
     let t0 = std::time::Instant::now();
+    let cache = match (&opts.dehaze_cache, &dehaze) {
+        (Some(dir), Some((r, _))) => Some(crate::attention::cache::DehazeCache::open(dir, r)?),
+        _ => None,
+    };
     let set = load_frames(
         &frames,
         &objects,
         cfg.image_scale,
         tc.role == Role::Teacher || distil,
         tc.role == Role::Student,
-        dehaze.as_ref().map(|(d, _)| (d, tc.variant.no_dehaze)),
+        dehaze.as_ref().map(|(d, _)| Dehazing {
+            restorer: d,
+            raw_rgb: tc.variant.no_dehaze,
+            cache: cache.as_ref(),
+        }),
         tc.variant.depth_completion,
     )?;
-    log(&format!("loaded in {:.1} s", t0.elapsed().as_secs_f64()));
+    let cached = cache.as_ref().map_or(String::new(), |c| {
+        let (hit, miss) = c.counts();
+        format!(
+            " ({hit} restorations read from {}, {miss} computed)",
+            c.dir().display()
+        )
+    });
+    log(&format!(
+        "loaded in {:.1} s{cached}",
+        t0.elapsed().as_secs_f64()
+    ));
     let set = Arc::new(set);
     // network
     let mut info = ModelInfo {

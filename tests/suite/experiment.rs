@@ -51,6 +51,13 @@ fn the_miniature_plan_runs_then_reports_every_step_up_to_date() {
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+    // the student kept its restorations in the shared {cache}: one dehazer, an entry a frame
+    let stores: Vec<_> = std::fs::read_dir(out.join("cache/dehaze"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(stores.len(), 1, "{stores:?}");
+    assert!(std::fs::read_dir(&stores[0]).unwrap().count() > 0);
     let t1 = std::fs::read_to_string(out.join("tables/table1.md")).unwrap();
     assert!(t1.contains("FFB6D") && t1.contains("RA6D"), "{t1}");
     // the published table is what `ra6d table` makes of the published eval JSON

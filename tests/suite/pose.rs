@@ -173,6 +173,74 @@ fn training_is_deterministic_for_a_seed_on_one_thread() {
     }
 }
 
+#[test]
+fn a_dehaze_cache_is_read_back_and_trains_the_same_weights() {
+    let d = data_copy();
+    let teacher = d.path().join("teacher");
+    let tiny = |out: &Path, extra: &[&str]| {
+        let mut a = vec![
+            "train",
+            "--dataset",
+            s(d.path()),
+            "--preset",
+            "tiny",
+            "--epochs",
+            "1",
+            "--batch",
+            "2",
+            "--seed",
+            "5",
+            "--out",
+            s(out),
+        ];
+        a.extend_from_slice(extra);
+        let o = ra6d_in_threads(&a);
+        o.expect_code(0);
+        o
+    };
+    tiny(&teacher, &["--role", "teacher"]);
+    let dehaze = sample_data().join("models/dehaze");
+    let cache = d.path().join("cache");
+    let student = |name: &str, cached: bool| {
+        let out = d.path().join(name);
+        let mut a = vec![
+            "--role",
+            "student",
+            "--teacher",
+            s(&teacher),
+            "--dehaze",
+            "net",
+            "--dehaze-model",
+            s(&dehaze),
+        ];
+        if cached {
+            a.extend_from_slice(&["--dehaze-cache", s(&cache)]);
+        }
+        let o = tiny(&out, &a);
+        let w = tensors(&std::fs::read(out.join("model.safetensors")).unwrap());
+        (o.stderr, w)
+    };
+    let (_, plain) = student("plain", false);
+    let (first, computed) = student("first", true);
+    let (second, read) = student("second", true);
+    assert!(first.contains("(0 restorations read from"), "{first}");
+    assert!(!first.contains(", 0 computed"), "{first}");
+    assert!(second.contains(", 0 computed"), "{second}");
+    assert!(!second.contains("(0 restorations read"), "{second}");
+    // one folder for the one dehazer, one entry per training frame
+    let dirs: Vec<_> = std::fs::read_dir(&cache).unwrap().collect();
+    assert_eq!(dirs.len(), 1);
+    assert!(plain.len() > 10);
+    assert!(
+        computed == plain,
+        "the first cached run trains other weights"
+    );
+    assert!(
+        read == plain,
+        "the run that read the cache trains other weights"
+    );
+}
+
 /// The tensors of a safetensors file by name (the header's key order may vary).
 fn tensors(file: &[u8]) -> std::collections::BTreeMap<String, Vec<u8>> {
     let n = u64::from_le_bytes(file[..8].try_into().unwrap()) as usize;
