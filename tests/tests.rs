@@ -7,6 +7,8 @@ mod util;
 
 #[path = "suite/bad_input.rs"]
 mod bad_input;
+#[path = "suite/bop.rs"]
+mod bop;
 #[path = "suite/completion.rs"]
 mod completion;
 #[path = "suite/corpus.rs"]

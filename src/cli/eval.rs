@@ -4,6 +4,7 @@ use super::{Status, Ui};
 use anyhow::Context;
 use ra6d::dataset::results::{self, RotationCheck};
 use ra6d::dataset::Dataset;
+use ra6d::metrics::bop::{self, BopMetric};
 use ra6d::metrics::eval::{self, EvalConfig, EvalRequest, EvalSummary, FileScore};
 use ra6d::report::{Align, Cell, Table, TableFormat};
 use std::path::{Path, PathBuf};
@@ -60,6 +61,15 @@ pub struct Args {
     /// says which instances are scored.
     #[arg(long, default_value_t = 0.1, value_parser = super::range::fraction)]
     min_visib: f64,
+    /// Metrics, comma-separated: `add` (ADD or ADD-S by the object's symmetry, the
+    /// default), and BOP's `vsd`, `mssd`, `mspd` (`bop` = all three), scored as
+    /// bop_toolkit's eval_bop19_pose.py does: recall per BOP19 threshold, the average
+    /// recall of each and AR = mean(AR_VSD, AR_MSSD, AR_MSPD) (docs/bop.md).
+    #[arg(long, value_name = "LIST", default_value = "add")]
+    metrics: String,
+    /// The test depth VSD compares against: the clean or the aerosol frame's depth.
+    #[arg(long, value_enum, default_value_t = DepthCondition::Clean)]
+    depth_condition: DepthCondition,
     /// Output format of the summary.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
@@ -75,6 +85,173 @@ pub struct Args {
     /// for bit (reads no dataset; --format and --errors apply).
     #[arg(long, value_name = "FILE", num_args = 1.., conflicts_with_all = ["partial", "predictions"])]
     merge: Vec<PathBuf>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum DepthCondition {
+    Clean,
+    Aerosol,
+}
+
+/// `--metrics`: whether ADD(-S) is asked, and the BOP metrics in BOP's order.
+fn parse_metrics(spec: &str) -> anyhow::Result<(bool, Vec<BopMetric>)> {
+    let mut add = false;
+    let mut bop = Vec::new();
+    for part in spec.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        match part.to_ascii_lowercase().as_str() {
+            "add" | "adds" | "add-s" | "add(-s)" => add = true,
+            "vsd" => bop.push(BopMetric::Vsd),
+            "mssd" => bop.push(BopMetric::Mssd),
+            "mspd" => bop.push(BopMetric::Mspd),
+            "bop" | "bop19" => bop.extend(BopMetric::ALL),
+            other => anyhow::bail!(ra6d::Error::Usage(format!(
+                "--metrics: unknown metric {other:?} (expected add, vsd, mssd, mspd or bop)"
+            ))),
+        }
+    }
+    if !add && bop.is_empty() {
+        anyhow::bail!(ra6d::Error::Usage(
+            "--metrics: expected at least one of add, vsd, mssd, mspd".into()
+        ));
+    }
+    bop.sort();
+    bop.dedup();
+    Ok((add, bop))
+}
+
+/// The images of a dataset for the BOP metrics: intrinsics from `scene_camera.json`,
+/// the size from the depth frame (or the colour frame), the test depth for VSD.
+struct DatasetImages {
+    scenes: std::collections::HashMap<u32, ra6d::dataset::Scene>,
+    cameras: std::collections::HashMap<
+        u32,
+        std::collections::BTreeMap<u32, ra6d::dataset::bop::CameraEntry>,
+    >,
+    condition: ra6d::dataset::Condition,
+}
+
+impl DatasetImages {
+    fn open(
+        ds: &Dataset,
+        split: &str,
+        condition: ra6d::dataset::Condition,
+    ) -> anyhow::Result<Self> {
+        let mut scenes = std::collections::HashMap::new();
+        let mut cameras = std::collections::HashMap::new();
+        for sc in ds.scenes(split)? {
+            cameras.insert(
+                sc.id,
+                ra6d::dataset::bop::read_scene_camera(&sc.camera_path())?,
+            );
+            scenes.insert(sc.id, sc);
+        }
+        Ok(DatasetImages {
+            scenes,
+            cameras,
+            condition,
+        })
+    }
+}
+
+impl bop::ImageSource for DatasetImages {
+    fn image(&self, scene_id: u32, im_id: u32, depth: bool) -> ra6d::Result<bop::BopImage> {
+        let scene = &self.scenes[&scene_id];
+        let cam_path = scene.camera_path();
+        let cam = self.cameras[&scene_id].get(&im_id).ok_or_else(|| {
+            ra6d::Error::invalid(
+                &cam_path,
+                format!("\"{im_id}\""),
+                "no camera entry for this image",
+            )
+        })?;
+        let k = cam.intrinsics_of(&cam_path, im_id)?;
+        let dpath = scene.depth_path(self.condition, im_id);
+        if depth {
+            let map = ra6d::io::png::read_depth(&dpath, cam.depth_scale)?;
+            let d = ra6d::metrics::vsd::test_depth(&map);
+            return Ok(bop::BopImage {
+                k,
+                size: d.size,
+                depth: Some(d),
+            });
+        }
+        let path = if dpath.exists() {
+            dpath
+        } else {
+            scene.rgb_path(self.condition, im_id)
+        };
+        let (w, h) = image::image_dimensions(&path).map_err(|e| {
+            ra6d::Error::invalid(
+                &path,
+                "image size",
+                format!("cannot read the image header: {e}"),
+            )
+        })?;
+        Ok(bop::BopImage {
+            k,
+            size: ra6d::image::ImageSize::new(w as usize, h as usize),
+            depth: None,
+        })
+    }
+}
+
+/// Loads the meshes, points and symmetry transformations of `ids` for the BOP metrics.
+/// As bop_toolkit (`model_type = "eval"`): from `models_eval/` (its `models_info.json`
+/// and `obj_*.ply`) when the dataset has that folder, else from `models/`.
+fn bop_objects(
+    ds: &Dataset,
+    ids: &[u32],
+) -> anyhow::Result<std::collections::BTreeMap<u32, bop::BopObject>> {
+    use rayon::prelude::*;
+    let eval_dir = ds.root.join("models_eval");
+    let eval_info_path = eval_dir.join("models_info.json");
+    let eval_info = if eval_info_path.exists() {
+        Some(ra6d::dataset::bop::read_models_info(&eval_info_path)?)
+    } else {
+        None
+    };
+    let v: Vec<ra6d::Result<(u32, bop::BopObject)>> = ids
+        .par_iter()
+        .map(|&id| {
+            let (info, info_path, path) = match &eval_info {
+                Some(m) => (
+                    m.get(&id).ok_or_else(|| {
+                        ra6d::Error::invalid(
+                            &eval_info_path,
+                            format!("\"{id}\""),
+                            "no entry for this object",
+                        )
+                    })?,
+                    eval_info_path.clone(),
+                    eval_dir.join(format!("obj_{id:06}.ply")),
+                ),
+                None => (&ds.models[&id], ds.models_info_path(), ds.mesh_path(id)),
+            };
+            let syms = bop::symmetry_transformations(info, bop::MAX_SYM_DISC_STEP).map_err(
+                |(field, msg)| ra6d::Error::invalid(&info_path, format!("\"{id}\".{field}"), msg),
+            )?;
+            let mesh = ra6d::io::mesh::load_mesh(&path)?;
+            if mesh.vertices.is_empty() {
+                return Err(ra6d::Error::invalid(
+                    &path,
+                    "element vertex",
+                    "the mesh has no vertices",
+                ));
+            }
+            Ok((
+                id,
+                bop::BopObject {
+                    obj_id: id,
+                    name: ds.object_name(id),
+                    diameter: info.diameter,
+                    points: mesh.vertices.clone(),
+                    mesh: Some(mesh),
+                    syms,
+                },
+            ))
+        })
+        .collect();
+    Ok(v.into_iter().collect::<ra6d::Result<_>>()?)
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -127,6 +304,13 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     if !args.merge.is_empty() {
         let scores = merged(&args)?;
         return emit(&args, &scores, &ui);
+    }
+    let (want_add, bop_metrics) = parse_metrics(&args.metrics)?;
+    if !bop_metrics.is_empty() && (args.partial.is_some() || args.shard.count > 1) {
+        anyhow::bail!(ra6d::Error::Usage(
+            "--metrics vsd/mssd/mspd: not with --shard/--partial (the BOP scores are not merged yet)"
+                .into()
+        ));
     }
     if args.shard.count > 1 && args.partial.is_none() {
         anyhow::bail!(ra6d::Error::Usage(format!(
@@ -245,13 +429,30 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         .copied()
         .filter(|id| gts.iter().any(|g| g.obj_id == *id))
         .collect();
-    let models = eval::load_objects(
-        &ds,
-        &EvalRequest {
-            objects: present,
-            ..req.clone()
-        },
-    )?;
+    let models = if want_add {
+        eval::load_objects(
+            &ds,
+            &EvalRequest {
+                objects: present.clone(),
+                ..req.clone()
+            },
+        )?
+    } else {
+        Default::default()
+    };
+    let bop_setup = if bop_metrics.is_empty() {
+        None
+    } else {
+        let condition = match args.depth_condition {
+            DepthCondition::Clean => ra6d::dataset::Condition::Clean,
+            DepthCondition::Aerosol => ra6d::dataset::Condition::Aerosol,
+        };
+        Some((
+            bop_objects(&ds, &present)?,
+            bop::bop_targets(&ds.root, &targets)?,
+            DatasetImages::open(&ds, &args.split, condition)?,
+        ))
+    };
     for f in &unchecked {
         ui.warn(format!(
             "{}: no sidecar ({}): cannot check that these estimates are for split {}",
@@ -270,7 +471,31 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     for (path, estimates, meta) in inputs {
         let name = path.display().to_string();
         let bar = ui.progress();
-        let s = eval::score(&models, &targets, &estimates, &req, &name, meta, &bar);
+        let mut s = eval::score(&models, &targets, &estimates, &req, &name, meta, &bar);
+        if let Some((objs, bop_targets, images)) = &bop_setup {
+            let taus = bop::bop19_fractions();
+            let bar = ui.progress();
+            let errors = bop::compute_errors(
+                objs,
+                bop_targets,
+                &estimates,
+                &bop_metrics,
+                &taus,
+                images,
+                &bop::Rasteriser,
+                &bar,
+            )?;
+            let order: Vec<(u32, String)> = present
+                .iter()
+                .map(|id| (*id, ds.object_name(*id)))
+                .collect();
+            s.summary.bop = Some(bop::score_all(
+                &errors,
+                &taus,
+                &order,
+                bop::time_per_image(&estimates),
+            ));
+        }
         if s.unmatched > 0 {
             ui.warn(format!(
                 "{name}: {} estimate(s) for images or objects without GT in split {} were ignored",
@@ -325,12 +550,121 @@ fn emit(args: &Args, scores: &[FileScore], ui: &Ui) -> anyhow::Result<Status> {
             .iter()
             .map(|s| serde_json::to_string(s).map(|j| j + "\n"))
             .collect::<Result<String, _>>()?,
-        Format::Table => summary_table(&summaries, false).render(TableFormat::Text),
-        Format::Markdown => summary_table(&summaries, false).render(TableFormat::Markdown),
-        Format::Csv => summary_table(&summaries, true).render(TableFormat::Csv),
+        Format::Table => tables(&summaries, false, TableFormat::Text),
+        Format::Markdown => tables(&summaries, false, TableFormat::Markdown),
+        Format::Csv => tables(&summaries, true, TableFormat::Csv),
     };
     super::print_stdout(&text)?;
     Ok(Status::Ok)
+}
+
+/// The ADD(-S) table (unless only BOP metrics were asked) and, when there are BOP scores,
+/// the BOP table after a blank line.
+fn tables(summaries: &[&EvalSummary], raw: bool, format: TableFormat) -> String {
+    let with_bop = summaries.iter().any(|s| s.bop.is_some());
+    let with_add = !with_bop || summaries.iter().any(|s| !s.objects.is_empty());
+    let mut out = String::new();
+    if with_add {
+        out += &summary_table(summaries, raw).render(format);
+    }
+    if with_bop {
+        if with_add {
+            out.push('\n');
+        }
+        out += &bop_table(summaries, raw).render(format);
+    }
+    out
+}
+
+/// BOP rows: per predictions file and metric, one row per object and an `all` row (the
+/// recall over every target, as bop_toolkit's `recall`), then the `AR` row. Percentages
+/// for people, fractions in CSV.
+fn bop_table(summaries: &[&EvalSummary], raw: bool) -> Table {
+    let frac = |v: f64| -> Cell {
+        if raw {
+            Cell::from(format!("{v}"))
+        } else {
+            Cell::from(format!("{:.1}", v * 100.0))
+        }
+    };
+    let header: Vec<String> = [
+        "predictions",
+        "metric",
+        "object",
+        "obj_id",
+        "targets",
+        if raw { "ar" } else { "ar_%" },
+        if raw {
+            "recall_at_thresholds"
+        } else {
+            "recall_%_at_thresholds"
+        },
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let align = vec![
+        Align::Left,
+        Align::Left,
+        Align::Left,
+        Align::Right,
+        Align::Right,
+        Align::Right,
+        Align::Left,
+    ];
+    let mut rows = Vec::new();
+    for s in summaries {
+        let Some(b) = &s.bop else { continue };
+        for m in &b.metrics {
+            for o in &m.objects {
+                rows.push(vec![
+                    Cell::from(s.predictions.as_str()),
+                    Cell::from(m.metric.as_str()),
+                    Cell::from(o.name.as_str()),
+                    Cell::from(o.obj_id.to_string()),
+                    Cell::from(o.targets.to_string()),
+                    frac(o.ar),
+                    Cell::from(""),
+                ]);
+            }
+            let recalls: Vec<String> = m
+                .recall
+                .iter()
+                .map(|r| {
+                    if raw {
+                        format!("{r}")
+                    } else {
+                        format!("{:.1}", r * 100.0)
+                    }
+                })
+                .collect();
+            rows.push(vec![
+                Cell::from(s.predictions.as_str()),
+                Cell::from(m.metric.as_str()),
+                Cell::from("all"),
+                Cell::from(""),
+                Cell::from(b.targets.to_string()),
+                frac(m.ar),
+                Cell::from(recalls.join(" ")),
+            ]);
+        }
+        if let Some(ar) = b.ar {
+            rows.push(vec![
+                Cell::from(s.predictions.as_str()),
+                Cell::from("AR"),
+                Cell::from("all"),
+                Cell::from(""),
+                Cell::from(b.targets.to_string()),
+                frac(ar),
+                Cell::from(""),
+            ]);
+        }
+    }
+    Table {
+        header,
+        align,
+        rows,
+    }
 }
 
 /// Rows (predictions × object, then a mean row per predictions file). For CSV the

@@ -34,6 +34,9 @@ enum Kind {
     Ablation,
     /// Per-stage milliseconds.
     Timing,
+    /// The BOP Challenge's per-dataset table: AR, AR_VSD, AR_MSSD, AR_MSPD, time per
+    /// image (from `ra6d eval --metrics vsd,mssd,mspd --format json`).
+    Bop,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -95,6 +98,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         Kind::Comparison => TableKind::Comparison,
         Kind::Ablation => TableKind::Ablation,
         Kind::Timing => TableKind::Timing,
+        Kind::Bop => TableKind::Bop,
     };
     let format = match args.format {
         Format::Markdown => TableFormat::Markdown,
@@ -106,6 +110,13 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         for p in report::without_timing(&summaries) {
             ui.warn(format!(
                 "{p}: its predictions carry no per-stage timing (no `timing_ms` in the sidecar): shown as –"
+            ));
+        }
+    }
+    if kind == TableKind::Bop {
+        for p in report::without_bop(&summaries) {
+            ui.warn(format!(
+                "{p}: no BOP scores in its summary (score it with `ra6d eval --metrics vsd,mssd,mspd`): shown as –"
             ));
         }
     }

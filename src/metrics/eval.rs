@@ -176,6 +176,9 @@ pub struct EvalSummary {
     /// The predictions' sidecar (method, condition, variant flags, timings), when present.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub metadata: Option<serde_json::Map<String, serde_json::Value>>,
+    /// BOP's VSD / MSSD / MSPD recalls and average recalls (`eval --metrics`), when asked.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bop: Option<super::bop::BopScores>,
 }
 
 type Key = (u32, u32, u32);
@@ -604,6 +607,7 @@ pub fn score(
             objects: objs,
             mean_accuracy: mean,
             metadata,
+            bop: None,
         },
         unmatched,
     }
@@ -814,6 +818,7 @@ pub fn merge_partials(
                 objects: objs,
                 mean_accuracy: mean,
                 metadata: f.metadata.clone(),
+                bop: None,
             },
             unmatched,
         });

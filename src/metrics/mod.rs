@@ -1,5 +1,6 @@
-//! Pose errors and scores: ADD, ADD-S, accuracy at k·diameter, and the AUC of accuracy
-//! against threshold (YCB/FFB6D style).
+//! Pose errors and scores: ADD, ADD-S, accuracy at k·diameter, the AUC of accuracy
+//! against threshold (YCB/FFB6D style), and BOP's VSD, MSSD, MSPD and average recall
+//! ([`bop`], [`vsd`]).
 //!
 //! ADD-S needs, for every GT-posed model point, the nearest estimate-posed point.
 //! bop_toolkit builds a KD-tree over the estimate-posed points for every estimate; here
@@ -9,8 +10,10 @@
 //! ([`crate::geometry::nearest::NearestIndex`]: a grid for near-surface queries in front of
 //! a kiddo KD-tree, exact either way).
 
+pub mod bop;
 pub mod eval;
 pub mod image;
+pub mod vsd;
 
 use crate::geometry::nearest::NearestIndex;
 use crate::geometry::Pose;

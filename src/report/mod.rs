@@ -86,6 +86,9 @@ pub enum TableKind {
     Ablation,
     /// Rows methods, per-stage milliseconds.
     Timing,
+    /// The BOP Challenge's per-dataset table: AR, AR_VSD, AR_MSSD, AR_MSPD, time per
+    /// image (summaries from `eval --metrics vsd,mssd,mspd`).
+    Bop,
 }
 
 fn meta_str(s: &EvalSummary, key: &str) -> Option<String> {
@@ -155,7 +158,72 @@ pub fn build(kind: TableKind, summaries: &[EvalSummary]) -> Table {
         TableKind::Comparison => comparison(summaries),
         TableKind::Ablation => ablation(summaries),
         TableKind::Timing => timing(summaries),
+        TableKind::Bop => bop(summaries),
     }
+}
+
+/// BOP's per-dataset leaderboard table: one row per summary, AR values with three
+/// decimals as on bop.felk.cvut.cz (CSV: the exact fractions), – where not computed.
+fn bop(summaries: &[EvalSummary]) -> Table {
+    use crate::metrics::bop::BopMetric;
+    let header: Vec<String> = [
+        "method",
+        "condition",
+        "split",
+        "AR",
+        "AR_VSD",
+        "AR_MSSD",
+        "AR_MSPD",
+        "time_s",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut align = vec![Align::Left, Align::Left, Align::Left];
+    align.extend(std::iter::repeat_n(Align::Right, 5));
+    let cell = |v: Option<f64>, digits: usize| match v {
+        Some(x) => Cell {
+            text: format!("{x:.digits$}"),
+            csv: Some(format!("{x}")),
+        },
+        None => Cell {
+            text: MISSING.into(),
+            csv: Some(String::new()),
+        },
+    };
+    let labels = method_labels(summaries);
+    let rows = summaries
+        .iter()
+        .zip(labels)
+        .map(|(s, label)| {
+            let b = s.bop.as_ref();
+            let m = |k: BopMetric| b.and_then(|b| b.metric(k)).map(|x| x.ar);
+            vec![
+                label.into(),
+                condition_label(s).into(),
+                s.split.as_str().into(),
+                cell(b.and_then(|b| b.ar), 3),
+                cell(m(BopMetric::Vsd), 3),
+                cell(m(BopMetric::Mssd), 3),
+                cell(m(BopMetric::Mspd), 3),
+                cell(b.map(|b| b.time_per_image_s).filter(|t| *t >= 0.0), 3),
+            ]
+        })
+        .collect();
+    Table {
+        header,
+        align,
+        rows,
+    }
+}
+
+/// Summaries without BOP scores (for `table --kind bop`'s warning).
+pub fn without_bop(summaries: &[EvalSummary]) -> Vec<String> {
+    summaries
+        .iter()
+        .filter(|s| s.bop.is_none())
+        .map(|s| s.predictions.clone())
+        .collect()
 }
 
 fn comparison(summaries: &[EvalSummary]) -> Table {
@@ -501,6 +569,7 @@ mod tests {
             objects,
             mean_accuracy: mean,
             metadata: meta.as_object().cloned(),
+            bop: None,
         }
     }
 
