@@ -25,7 +25,7 @@ use crate::camera::Intrinsics;
 use crate::error::FieldError;
 use crate::geometry::{Mesh, Pose};
 use crate::image::{DepthMap, FloatMap};
-use nalgebra::{Matrix6, Point3, Rotation3, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, Point3, Rotation3, Vector3, Vector6};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
@@ -55,7 +55,24 @@ pub struct RefineConfig {
     pub kernel: Kernel,
     /// Fewest correspondences to take a step.
     pub min_points: usize,
+    /// Global search: also start from the estimate's rotation composed with each
+    /// rotation of a finite subgroup of SO(3) — 12 (tetrahedral), 24 (octahedral) or 60
+    /// (icosahedral): every rotation lies within about 90°, 63° or 45° of one of them — at the estimate's
+    /// translation; each gets the coarsest width's steps, the [`SEARCH_KEEP`] best then the
+    /// whole schedule. 0: the estimate alone (a local refinement).
+    #[serde(default)]
+    pub hypotheses: usize,
 }
+
+/// What one free-space violation costs in [`Fit::score`], in inliers. Chosen on the
+/// development seed 4242 with the two-stage teacher and `--hypotheses 24` (docs/results.md,
+/// "The global search"): 1 → 57.9 %, 2 → 60.5, 4 → 62.7, 8 → 63.4, 16 → 63.7 %; above 4
+/// the glue's mean error grows (29, 52 mm against 6), as a pose that hides the model
+/// behind other surfaces, seen by no pixel, has nothing to pay.
+pub const FREE_SPACE_WEIGHT: i64 = 4;
+
+/// How many of the global search's starts get the whole coarse-to-fine schedule.
+pub const SEARCH_KEEP: usize = 3;
 
 impl Default for RefineConfig {
     fn default() -> Self {
@@ -66,6 +83,7 @@ impl Default for RefineConfig {
             samples: 1500,
             kernel: Kernel::Tukey,
             min_points: 30,
+            hypotheses: 0,
         }
     }
 }
@@ -168,14 +186,24 @@ pub struct Fit {
     pub inliers: usize,
     /// Mean |r| of the inliers (mm).
     pub mean_residual_mm: f64,
+    /// Of the observed, those whose pixel reads deeper than the sample by more than the
+    /// finest width: the camera sees through where the pose puts the surface.
+    #[serde(default)]
+    pub violations: usize,
 }
 
 impl Fit {
-    /// Whether `self` fits better than `other`: more inliers, or as many with a smaller
-    /// mean residual.
+    /// Inliers less [`FREE_SPACE_WEIGHT`] × free-space violations: a pose that lays the model where the camera
+    /// sees past it loses what it gains by matching some other surface.
+    pub fn score(&self) -> i64 {
+        self.inliers as i64 - FREE_SPACE_WEIGHT * self.violations as i64
+    }
+
+    /// Whether `self` fits better than `other`: a higher [`Fit::score`], or the same
+    /// with a smaller mean residual.
     pub fn better_than(&self, other: &Fit) -> bool {
-        self.inliers > other.inliers
-            || (self.inliers == other.inliers && self.mean_residual_mm < other.mean_residual_mm)
+        self.score() > other.score()
+            || (self.score() == other.score() && self.mean_residual_mm < other.mean_residual_mm)
     }
 }
 
@@ -200,6 +228,8 @@ struct Pair {
     s: Vector3<f64>,
     dist: f64,
     reliability: f64,
+    /// The depth read at the sample's pixel (mm).
+    z_obs: f64,
 }
 
 /// The depth readings around an estimate, back-projected (mm), with their reliability.
@@ -323,7 +353,7 @@ fn correspondences(
         .filter(|(i, p, _)| p.z <= zmin[&cell(*i)] + slack)
         // holes: the model's visible surface only where the depth has a reading
         .filter(|(i, _, _)| f.depth.raw.data()[*i] > 0)
-        .map(|(_, p, n)| {
+        .map(|(i, p, n)| {
             let nn = scene
                 .tree
                 .nearest_one::<kiddo::SquaredEuclidean>(&[p.x, p.y, p.z]);
@@ -335,6 +365,7 @@ fn correspondences(
                 s: Vector3::new(q[0], q[1], q[2]),
                 dist: nn.distance.sqrt(),
                 reliability: scene.reliability[j],
+                z_obs: f.depth.raw.data()[i] as f64 * f.depth.depth_scale,
             }
         })
         .collect()
@@ -379,11 +410,13 @@ fn fit_in(
     c: f64,
 ) -> Fit {
     let pairs = correspondences(model, pose, f, scene);
-    let (mut inliers, mut sum) = (0usize, 0.0);
+    let (mut inliers, mut violations, mut sum) = (0usize, 0usize, 0.0);
     for q in &pairs {
         if q.dist < c {
             inliers += 1;
             sum += q.dist;
+        } else if q.z_obs > q.p.z + c {
+            violations += 1;
         }
     }
     Fit {
@@ -394,40 +427,104 @@ fn fit_in(
         } else {
             sum / inliers as f64
         },
+        violations,
     }
 }
 
-/// Refines `pose` against the frame; keeps it when the refined pose does not fit better.
-pub fn refine(
+/// The rotations of the chiral tetrahedral (12), octahedral (24) or icosahedral (60)
+/// group, the identity first; another `n` gives the identity alone. From the unit
+/// quaternions of the binary groups (q and −q are one rotation).
+pub fn subgroup(n: usize) -> Vec<Matrix3<f64>> {
+    let h = 0.5;
+    let phi = 0.5 * (1.0 + 5f64.sqrt());
+    let mut qs: Vec<[f64; 4]> = Vec::new();
+    let mut push_signs = |q: [f64; 4]| {
+        for m in 0..16u32 {
+            let mut r = q;
+            for (k, v) in r.iter_mut().enumerate() {
+                if m & (1 << k) != 0 {
+                    *v = -*v;
+                }
+            }
+            qs.push(r);
+        }
+    };
+    if matches!(n, 12 | 24 | 60) {
+        // (±1, 0, 0, 0) and its permutations; (±½, ±½, ±½, ±½)
+        for k in 0..4 {
+            let mut q = [0.0; 4];
+            q[k] = 1.0;
+            push_signs(q);
+        }
+        push_signs([h; 4]);
+    }
+    if n == 24 {
+        // (±1, ±1, 0, 0)/√2 and its permutations
+        let r = std::f64::consts::FRAC_1_SQRT_2;
+        for a in 0..4 {
+            for b in a + 1..4 {
+                let mut q = [0.0; 4];
+                (q[a], q[b]) = (r, r);
+                push_signs(q);
+            }
+        }
+    }
+    if n == 60 {
+        // ½(±φ, ±1, ±1/φ, 0) under the even permutations of the four places
+        let base = [h * phi, h, h / phi, 0.0];
+        for p in [
+            [0, 1, 2, 3],
+            [0, 2, 3, 1],
+            [0, 3, 1, 2],
+            [1, 0, 3, 2],
+            [1, 2, 0, 3],
+            [1, 3, 2, 0],
+            [2, 0, 1, 3],
+            [2, 1, 3, 0],
+            [2, 3, 0, 1],
+            [3, 0, 2, 1],
+            [3, 1, 0, 2],
+            [3, 2, 1, 0],
+        ] {
+            let mut q = [0.0; 4];
+            for (i, &j) in p.iter().enumerate() {
+                q[j] = base[i];
+            }
+            push_signs(q);
+        }
+    }
+    let mut out = vec![Matrix3::identity()];
+    let mut seen: Vec<[f64; 4]> = vec![[1.0, 0.0, 0.0, 0.0]];
+    for q in qs {
+        let dup = seen.iter().any(|s| {
+            let d: f64 = s.iter().zip(&q).map(|(a, b)| a * b).sum();
+            d.abs() > 1.0 - 1e-9
+        });
+        if dup {
+            continue;
+        }
+        seen.push(q);
+        let uq = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            q[0], q[1], q[2], q[3],
+        ));
+        out.push(*uq.to_rotation_matrix().matrix());
+    }
+    out
+}
+
+/// Gauss–Newton steps from `start` over `widths`, coarse to fine.
+fn icp(
     model: &RefineModel,
-    pose: &Pose,
+    start: &Pose,
     f: &RefineFrame<'_>,
+    scene: &SceneCloud,
+    widths: &[f64],
     cfg: &RefineConfig,
-) -> Refined {
-    let widths: Vec<f64> = cfg
-        .levels
-        .iter()
-        .map(|l| (l * model.diameter).max(cfg.min_width_mm))
-        .collect();
-    let finest = widths.last().copied().unwrap_or(cfg.min_width_mm);
-    let unfit = Fit {
-        observed: 0,
-        inliers: 0,
-        mean_residual_mm: f64::INFINITY,
-    };
-    let Some(scene) = SceneCloud::around(model, pose, f) else {
-        return Refined {
-            pose: *pose,
-            accepted: false,
-            before: unfit,
-            after: unfit,
-        };
-    };
-    let before = fit_in(model, pose, f, &scene, finest);
-    let mut cur = *pose;
-    for &c in &widths {
+) -> Pose {
+    let mut cur = *start;
+    for &c in widths {
         for _ in 0..cfg.iterations {
-            let pairs = correspondences(model, &cur, f, &scene);
+            let pairs = correspondences(model, &cur, f, scene);
             let (mut a, mut b) = (Matrix6::<f64>::zeros(), Vector6::<f64>::zeros());
             let mut used = 0usize;
             for q in &pairs {
@@ -465,6 +562,75 @@ pub fn refine(
             cur = Pose::new(rd * cur.r, rd * cur.t + delta);
             if omega.norm() < 1e-6 && delta.norm() < 1e-3 {
                 break;
+            }
+        }
+    }
+    cur
+}
+
+/// Refines `pose` against the frame; keeps it when the refined pose does not fit better.
+pub fn refine(
+    model: &RefineModel,
+    pose: &Pose,
+    f: &RefineFrame<'_>,
+    cfg: &RefineConfig,
+) -> Refined {
+    let widths: Vec<f64> = cfg
+        .levels
+        .iter()
+        .map(|l| (l * model.diameter).max(cfg.min_width_mm))
+        .collect();
+    let finest = widths.last().copied().unwrap_or(cfg.min_width_mm);
+    let unfit = Fit {
+        observed: 0,
+        inliers: 0,
+        mean_residual_mm: f64::INFINITY,
+        violations: 0,
+    };
+    let Some(scene) = SceneCloud::around(model, pose, f) else {
+        return Refined {
+            pose: *pose,
+            accepted: false,
+            before: unfit,
+            after: unfit,
+        };
+    };
+    let before = fit_in(model, pose, f, &scene, finest);
+    let mut cur = icp(model, pose, f, &scene, &widths, cfg);
+    if cfg.hypotheses > 0 {
+        // the coarsest width's steps from every start, then the best few to the end
+        let coarse = &widths[..1.min(widths.len())];
+        let c0 = coarse.first().copied().unwrap_or(finest);
+        let mut starts: Vec<(Pose, Fit)> = subgroup(cfg.hypotheses)
+            .iter()
+            .skip(1) // the identity: the estimate, refined above
+            .map(|q| {
+                let p = icp(
+                    model,
+                    &Pose::new(pose.r * q, pose.t),
+                    f,
+                    &scene,
+                    coarse,
+                    cfg,
+                );
+                (p, fit_in(model, &p, f, &scene, c0))
+            })
+            .collect();
+        starts.sort_by(|a, b| {
+            if a.1.better_than(&b.1) {
+                std::cmp::Ordering::Less
+            } else if b.1.better_than(&a.1) {
+                std::cmp::Ordering::Greater
+            } else {
+                std::cmp::Ordering::Equal
+            }
+        });
+        let mut best = fit_in(model, &cur, f, &scene, finest);
+        for (p, _) in starts.iter().take(SEARCH_KEEP) {
+            let q = icp(model, p, f, &scene, &widths[1.min(widths.len())..], cfg);
+            let fq = fit_in(model, &q, f, &scene, finest);
+            if fq.better_than(&best) {
+                (cur, best) = (q, fq);
             }
         }
     }
@@ -639,10 +805,16 @@ pub fn refine_estimates(
 mod tests {
     use super::*;
     use crate::image::{Image, ImageSize};
+    use crate::metrics::ModelPoints as ModelPointsOf;
 
     /// A 60 mm cube at 600 mm, rotated so that three faces show, on a plane at 700 mm.
     fn scene() -> (Mesh, Pose, DepthMap, Intrinsics) {
-        let mesh = crate::synth::meshes::box_mesh([60.0, 60.0, 60.0], [200, 200, 200]);
+        box_scene([60.0, 60.0, 60.0])
+    }
+
+    /// A box of `size` mm at 600 mm, rotated so that three faces show, on a plane at 700 mm.
+    fn box_scene(size: [f64; 3]) -> (Mesh, Pose, DepthMap, Intrinsics) {
+        let mesh = crate::synth::meshes::box_mesh(size, [200, 200, 200]);
         let gt = Pose::new(
             *Rotation3::from_euler_angles(0.5, 0.6, 0.2).matrix(),
             Vector3::new(10.0, -5.0, 600.0),
@@ -727,5 +899,111 @@ mod tests {
             assert!(on, "{p}");
             assert!((n.norm() - 1.0).abs() < 1e-12 && n.dot(&d) > 0.0);
         }
+    }
+
+    #[test]
+    fn the_subgroups_are_groups_of_12_24_and_60_rotations() {
+        for n in [12, 24, 60] {
+            let g = subgroup(n);
+            assert_eq!(g.len(), n);
+            assert_eq!(g[0], Matrix3::identity());
+            let find = |m: &Matrix3<f64>| g.iter().position(|x| (x - m).abs().max() < 1e-9);
+            for a in &g {
+                assert!((a.transpose() * a - Matrix3::identity()).abs().max() < 1e-12);
+                assert!((a.determinant() - 1.0).abs() < 1e-12);
+                for b in &g {
+                    assert!(find(&(a * b)).is_some(), "{n}: not closed");
+                }
+            }
+        }
+        assert_eq!(subgroup(0).len(), 1);
+        // the icosahedral group leaves no rotation further than about 44.5° from one of its own (the deep holes of the 600-cell: 44.3° in 400,000 draws with numpy)
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let g = subgroup(60);
+        let mut worst = 0f64;
+        for _ in 0..2000 {
+            let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+            ));
+            let r = q.to_rotation_matrix();
+            let best = g
+                .iter()
+                .map(|m| {
+                    let c = ((r.matrix().transpose() * m).trace() - 1.0) / 2.0;
+                    c.clamp(-1.0, 1.0).acos().to_degrees()
+                })
+                .fold(f64::INFINITY, f64::min);
+            worst = worst.max(best);
+        }
+        assert!(worst < 44.6 && worst > 40.0, "{worst}");
+    }
+
+    #[test]
+    fn a_pose_in_front_of_what_the_camera_sees_pays_for_each_sample_seen_through() {
+        let (mesh, gt, depth, k) = scene();
+        let model = RefineModel::new(&mesh, mesh.diameter(), 1500, 1).unwrap();
+        let f = RefineFrame {
+            depth: &depth,
+            k: &k,
+            reliability: None,
+        };
+        let c = 5.0;
+        let at = |p: &Pose| {
+            let scene = SceneCloud::around(&model, p, &f).unwrap();
+            fit_in(&model, p, &f, &scene, c)
+        };
+        let right = at(&gt);
+        assert!(right.observed > 100 && right.violations == 0, "{right:?}");
+        assert_eq!(right.score(), right.inliers as i64);
+        // 80 mm to the side: the cube floats 100 mm in front of the plane the camera sees
+        let aside = Pose::new(gt.r, gt.t + Vector3::new(80.0, 0.0, 0.0));
+        let off = at(&aside);
+        assert!(off.observed > 100, "{off:?}");
+        assert_eq!(off.inliers, 0);
+        assert_eq!(off.violations, off.observed);
+        assert_eq!(off.score(), -FREE_SPACE_WEIGHT * off.observed as i64);
+        assert!(right.better_than(&off) && !off.better_than(&right));
+    }
+
+    #[test]
+    fn the_global_search_recovers_a_rotation_far_from_the_estimate() {
+        // a 70 × 40 × 20 mm box: only its 180° turns about its axes look the same
+        let (mesh, gt, depth, k) = box_scene([70.0, 40.0, 20.0]);
+        let model = RefineModel::new(&mesh, mesh.diameter(), 1500, 1).unwrap();
+        let f = RefineFrame {
+            depth: &depth,
+            k: &k,
+            reliability: None,
+        };
+        let pts = ModelPointsOf::new(mesh.vertices.clone());
+        // 110° off about a tilted axis, the centre 5 mm off
+        let axis = nalgebra::Unit::new_normalize(Vector3::new(0.3, 1.0, -0.4));
+        let off = Pose::new(
+            *Rotation3::from_axis_angle(&axis, 110f64.to_radians()).matrix() * gt.r,
+            gt.t + Vector3::new(5.0, 3.0, -4.0),
+        );
+        let local = refine(&model, &off, &f, &RefineConfig::default());
+        let global = refine(
+            &model,
+            &off,
+            &f,
+            &RefineConfig {
+                hypotheses: 60,
+                ..RefineConfig::default()
+            },
+        );
+        let (el, eg) = (pts.adds(&local.pose, &gt), pts.adds(&global.pose, &gt));
+        assert!(
+            el > 5.0,
+            "the local refinement alone recovers it ({el:.2} mm)"
+        );
+        assert!(
+            eg < 1.0,
+            "ADD-S after the global search {eg:.3} mm (local {el:.2})"
+        );
+        assert!(global.accepted && global.after.better_than(&local.after));
     }
 }

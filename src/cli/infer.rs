@@ -54,6 +54,10 @@ pub struct Args {
     /// robust ICP, unweighted). The refinement time is added to each image's time.
     #[arg(long)]
     refine: bool,
+    /// With `--refine`: the global rotation search of `ra6d refine --hypotheses` (0, 12,
+    /// 24 or 60 starts; 24 takes about 10× a local refinement's time).
+    #[arg(long, default_value_t = 0, value_parser = super::range::hypotheses, requires = "refine")]
+    refine_hypotheses: usize,
     /// Output CSV.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -260,6 +264,10 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     }
     let bar = ui.progress();
     let mut rep = infer_frames(&pred, &frames, jobs, args.seed, &bar)?;
+    let refine_cfg = ra6d::refine::RefineConfig {
+        hypotheses: args.refine_hypotheses,
+        ..ra6d::refine::RefineConfig::default()
+    };
     let refined = if args.refine {
         let cond = pred.condition();
         // unweighted: weighting by 1 − attention did not help (docs/results.md)
@@ -271,7 +279,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             cond,
             weight,
             &rep.estimates,
-            &ra6d::refine::RefineConfig::default(),
+            &refine_cfg,
             &bar,
         )?;
         ui.info(format!(
@@ -338,7 +346,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         sidecar.extra.insert(
             "refine".into(),
             serde_json::json!({
-                "config": ra6d::refine::RefineConfig::default(),
+                "config": refine_cfg,
                 "reliability_weighting": weight,
                 "accepted": r.accepted,
                 "kept": r.kept,

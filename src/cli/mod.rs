@@ -175,6 +175,17 @@ pub mod range {
         }
     }
 
+    /// The size of a global rotation search: 0 (none), 12, 24 or 60.
+    pub fn hypotheses(s: &str) -> Result<usize, String> {
+        match s.trim() {
+            "0" => Ok(0),
+            "12" => Ok(12),
+            "24" => Ok(24),
+            "60" => Ok(60),
+            _ => Err(format!("expected 0, 12, 24 or 60, got {s}")),
+        }
+    }
+
     /// A number > 0.
     pub fn positive(s: &str) -> Result<f64, String> {
         match s.trim().parse::<f64>() {

@@ -59,6 +59,13 @@ pub struct Args {
     /// Estimate rotations that are not orthonormal are replaced by the nearest rotation.
     #[arg(long)]
     fix_rotations: bool,
+    /// Global search over rotations: also start from the estimate's rotation composed
+    /// with each rotation of the tetrahedral (12), octahedral (24) or icosahedral (60)
+    /// group, at its translation; the 3 best after the coarsest width go on to the end,
+    /// and the pose that fits the depth best is kept. For estimators whose rotations are
+    /// unreliable and translations good (about 20× the time at 60). 0: a local refinement.
+    #[arg(long, default_value_t = 0, value_parser = super::range::hypotheses)]
+    hypotheses: usize,
     /// Refine only part I of N of the images (the split's image k, in (scene, image)
     /// order, when k mod N = I; estimates for images the split lacks go with part 0); the
     /// sidecar records the shard, and `ra6d merge` combines the N parts (docs/scaling.md).
@@ -166,6 +173,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             KernelArg::Tukey => Kernel::Tukey,
             KernelArg::OneSided => Kernel::OneSided,
         },
+        hypotheses: args.hypotheses,
         ..RefineConfig::default()
     };
     ui.info(format!(

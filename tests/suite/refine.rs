@@ -147,6 +147,42 @@ fn refine_pulls_estimates_onto_the_depth() {
     o.expect_code(2);
     assert!(o.stderr.contains("attention"), "{}", o.stderr);
     assert!(!t.path().join("w.csv").exists());
+    // the global search from 12 starts: as good here, and recorded in the sidecar
+    ra6d(&[
+        "refine",
+        "--dataset",
+        s(t.path()),
+        "--predictions",
+        s(&t.path().join("start.csv")),
+        "--hypotheses",
+        "12",
+        "--out",
+        s(&t.path().join("searched.csv")),
+        "-q",
+    ])
+    .expect_code(0);
+    let searched = mean_add(t.path(), "searched.csv");
+    assert!(searched < 0.5 * before, "{before:.2} → {searched:.2} mm");
+    let side = Sidecar::read(&t.path().join("searched.csv"))
+        .unwrap()
+        .unwrap();
+    assert_eq!(side.extra["refine"]["config"]["hypotheses"], 12, "{side:?}");
+    for bad in ["7", "-1", "x"] {
+        let o = ra6d(&[
+            "refine",
+            "--dataset",
+            s(t.path()),
+            "--predictions",
+            s(&t.path().join("start.csv")),
+            "--hypotheses",
+            bad,
+            "--out",
+            s(&t.path().join("w.csv")),
+        ]);
+        o.expect_code(2);
+        assert!(o.stderr.contains("--hypotheses"), "{}", o.stderr);
+        assert!(!t.path().join("w.csv").exists());
+    }
     // bad levels
     let o = ra6d(&[
         "refine",
