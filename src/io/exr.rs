@@ -12,8 +12,25 @@ use std::path::Path;
 /// The channel name ra6d writes.
 pub const CHANNEL_NAME: &str = "Y";
 
+/// The most pixels a map may declare: 8192 × 8192 (256 MiB of f32). The header is
+/// checked before any pixel is read, so a file of a few hundred bytes declaring a
+/// 754,974,641 × 6 window (found by fuzzing) is refused instead of taking gigabytes.
+pub const MAX_PIXELS: usize = 1 << 26;
+
 /// Reads a single-channel EXR into a [`FloatMap`] (f16 and u32 samples are converted).
 pub fn read_float_map(path: &Path) -> Result<FloatMap> {
+    let meta = exr::meta::MetaData::read_from_file(path, false)
+        .map_err(|e| Error::malformed(path, "EXR", e))?;
+    for h in &meta.headers {
+        let (w, hgt) = (h.layer_size.width(), h.layer_size.height());
+        if w.checked_mul(hgt).is_none_or(|n| n > MAX_PIXELS) {
+            return Err(Error::invalid(
+                path,
+                "dataWindow",
+                format!("{w} × {hgt} pixels, more than a map may have (8192 × 8192)"),
+            ));
+        }
+    }
     let image = read()
         .no_deep_data()
         .largest_resolution_level()

@@ -199,6 +199,9 @@ fn images_and_maps() {
         "exr/attention_inf.exr",
         "exr/truncated.exr",
         "exr/attention_wrong_size.exr",
+        // found by fuzzing (fuzz/artifacts/exr/oom-8e73190…): a 469-byte file whose
+        // header declares a 754,974,641 × 6 window; it took > 2 GiB before the fix
+        "exr/huge_window.exr",
     ] {
         case(
             bad,

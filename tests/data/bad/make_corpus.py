@@ -3,7 +3,10 @@
 anywhere: `python3 tests/data/bad/make_corpus.py`). Each file is broken in one way;
 tests/suite/corpus.rs places it where ra6d reads that kind of file and checks that ra6d
 refuses it with exit 2, one message naming the file, no panic and no output left behind.
-Frames are 160x120, the size of the tests' tiny dataset."""
+Frames are 160x120, the size of the tests' tiny dataset.
+
+Files that fuzzing found are kept beside these, as found, and not written here:
+exr/huge_window.exr (docs/reliability.md, "Fuzzing")."""
 import math
 import os
 import struct
