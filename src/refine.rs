@@ -199,11 +199,17 @@ impl Fit {
         self.inliers as i64 - FREE_SPACE_WEIGHT * self.violations as i64
     }
 
-    /// Whether `self` fits better than `other`: a higher [`Fit::score`], or the same
-    /// with a smaller mean residual.
+    /// Best first: a higher [`Fit::score`], then a smaller mean residual.
+    pub fn ranking(&self, other: &Fit) -> std::cmp::Ordering {
+        other
+            .score()
+            .cmp(&self.score())
+            .then(self.mean_residual_mm.total_cmp(&other.mean_residual_mm))
+    }
+
+    /// Whether `self` fits better than `other` (ranks before it).
     pub fn better_than(&self, other: &Fit) -> bool {
-        self.score() > other.score()
-            || (self.score() == other.score() && self.mean_residual_mm < other.mean_residual_mm)
+        self.ranking(other).is_lt()
     }
 }
 
@@ -597,6 +603,7 @@ pub fn refine(
     };
     let before = fit_in(model, pose, f, &scene, finest);
     let mut cur = icp(model, pose, f, &scene, &widths, cfg);
+    let mut after = fit_in(model, &cur, f, &scene, finest);
     if cfg.hypotheses > 0 {
         // the coarsest width's steps from every start, then the best few to the end
         let coarse = &widths[..1.min(widths.len())];
@@ -616,25 +623,15 @@ pub fn refine(
                 (p, fit_in(model, &p, f, &scene, c0))
             })
             .collect();
-        starts.sort_by(|a, b| {
-            if a.1.better_than(&b.1) {
-                std::cmp::Ordering::Less
-            } else if b.1.better_than(&a.1) {
-                std::cmp::Ordering::Greater
-            } else {
-                std::cmp::Ordering::Equal
-            }
-        });
-        let mut best = fit_in(model, &cur, f, &scene, finest);
+        starts.sort_by(|a, b| a.1.ranking(&b.1));
         for (p, _) in starts.iter().take(SEARCH_KEEP) {
             let q = icp(model, p, f, &scene, &widths[1.min(widths.len())..], cfg);
             let fq = fit_in(model, &q, f, &scene, finest);
-            if fq.better_than(&best) {
-                (cur, best) = (q, fq);
+            if fq.better_than(&after) {
+                (cur, after) = (q, fq);
             }
         }
     }
-    let after = fit_in(model, &cur, f, &scene, finest);
     let accepted = after.better_than(&before);
     Refined {
         pose: if accepted { cur } else { *pose },

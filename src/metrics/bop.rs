@@ -808,17 +808,7 @@ mod tests {
         serde_json::from_value(v).unwrap()
     }
 
-    fn cube() -> Vec<Point3<f64>> {
-        (0..8)
-            .map(|i| {
-                Point3::new(
-                    if i & 1 == 0 { -10.0 } else { 10.0 },
-                    if i & 2 == 0 { -20.0 } else { 20.0 },
-                    if i & 4 == 0 { -30.0 } else { 30.0 },
-                )
-            })
-            .collect()
-    }
+    use crate::metrics::tests::cube;
 
     #[test]
     fn thresholds_are_numpys() {

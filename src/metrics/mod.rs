@@ -174,7 +174,8 @@ mod tests {
     use approx::assert_relative_eq;
     use nalgebra::{Matrix3, Rotation3, Vector3};
 
-    fn cube() -> Vec<Point3<f64>> {
+    /// The 8 corners of a 20 × 40 × 60 mm box (also the BOP metrics' tests').
+    pub(crate) fn cube() -> Vec<Point3<f64>> {
         (0..8)
             .map(|i| {
                 Point3::new(

@@ -90,17 +90,21 @@ fn refine_pulls_estimates_onto_the_depth() {
     let start = fixture(t.path());
     assert!(start.len() >= 3);
     let out = t.path().join("refined.csv");
-    ra6d(&[
-        "refine",
-        "--dataset",
-        s(t.path()),
-        "--predictions",
-        s(&t.path().join("start.csv")),
-        "--out",
-        s(&out),
-        "-q",
-    ])
-    .expect_code(0);
+    let start_csv = t.path().join("start.csv");
+    let refine = |extra: &[&str], out: &Path| {
+        let mut a = vec![
+            "refine",
+            "--dataset",
+            s(t.path()),
+            "--predictions",
+            s(&start_csv),
+        ];
+        a.extend_from_slice(extra);
+        a.extend_from_slice(&["--out", s(out)]);
+        ra6d(&a)
+    };
+    let w = t.path().join("w.csv");
+    refine(&["-q"], &out).expect_code(0);
     let got = results::read_estimates(&out, results::RotationCheck::Strict)
         .unwrap()
         .estimates;
@@ -131,35 +135,15 @@ fn refine_pulls_estimates_onto_the_depth() {
         "mean ADD(-S) {before:.2} → {after:.2} mm"
     );
     // aerosol depth without attention maps: explicit weighting is an error naming them
-    let o = ra6d(&[
-        "refine",
-        "--dataset",
-        s(t.path()),
-        "--predictions",
-        s(&t.path().join("start.csv")),
-        "--condition",
-        "aerosol",
-        "--weight",
-        "attention",
-        "--out",
-        s(&t.path().join("w.csv")),
-    ]);
+    let o = refine(&["--condition", "aerosol", "--weight", "attention"], &w);
     o.expect_code(2);
     assert!(o.stderr.contains("attention"), "{}", o.stderr);
-    assert!(!t.path().join("w.csv").exists());
+    assert!(!w.exists());
     // the global search from 12 starts: as good here, and recorded in the sidecar
-    ra6d(&[
-        "refine",
-        "--dataset",
-        s(t.path()),
-        "--predictions",
-        s(&t.path().join("start.csv")),
-        "--hypotheses",
-        "12",
-        "--out",
-        s(&t.path().join("searched.csv")),
-        "-q",
-    ])
+    refine(
+        &["--hypotheses", "12", "-q"],
+        &t.path().join("searched.csv"),
+    )
     .expect_code(0);
     let searched = mean_add(t.path(), "searched.csv");
     assert!(searched < 0.5 * before, "{before:.2} → {searched:.2} mm");
@@ -168,33 +152,13 @@ fn refine_pulls_estimates_onto_the_depth() {
         .unwrap();
     assert_eq!(side.extra["refine"]["config"]["hypotheses"], 12, "{side:?}");
     for bad in ["7", "-1", "x"] {
-        let o = ra6d(&[
-            "refine",
-            "--dataset",
-            s(t.path()),
-            "--predictions",
-            s(&t.path().join("start.csv")),
-            "--hypotheses",
-            bad,
-            "--out",
-            s(&t.path().join("w.csv")),
-        ]);
+        let o = refine(&["--hypotheses", bad], &w);
         o.expect_code(2);
         assert!(o.stderr.contains("--hypotheses"), "{}", o.stderr);
-        assert!(!t.path().join("w.csv").exists());
+        assert!(!w.exists());
     }
     // bad levels
-    let o = ra6d(&[
-        "refine",
-        "--dataset",
-        s(t.path()),
-        "--predictions",
-        s(&t.path().join("start.csv")),
-        "--levels",
-        "0.1,-2",
-        "--out",
-        s(&t.path().join("w.csv")),
-    ]);
+    let o = refine(&["--levels", "0.1,-2"], &w);
     o.expect_code(2);
     assert!(o.stderr.contains("--levels"), "{}", o.stderr);
 }
