@@ -139,7 +139,7 @@ pub fn read_mask(path: &Path) -> Result<GrayImage> {
 
 fn encode_png(path: &Path, bytes: &[u8], size: ImageSize, color: ExtendedColorType) -> Result<()> {
     super::write_atomic(path, |w| {
-        let enc = PngEncoder::new_with_quality(w, CompressionType::Default, FilterType::Adaptive);
+        let enc = PngEncoder::new_with_quality(w, CompressionType::Fast, FilterType::Adaptive);
         enc.write_image(bytes, size.width as u32, size.height as u32, color)
             .map_err(|source| Error::Image {
                 path: path.to_path_buf(),
