@@ -106,7 +106,7 @@ def main():
             out = os.path.join(ds, f"refined-{cond}-{kernel}-{weight}.csv")
             t0 = time.time()
             run([a.ra6d, "refine", "--dataset", ds, "--predictions", start, "--condition", cond,
-                 "--kernel", kernel, "--weight", weight, "--out", out, "-q"])
+                 "--kernel", kernel, "--weight", weight, "--hypotheses", "0", "--out", out, "-q"])
             wall = time.time() - t0
             side = json.load(open(out + ".json"))["refine"]
             acc, per = score(a.ra6d, ds, out, cond)

@@ -58,8 +58,9 @@ pub struct RefineConfig {
     /// Global search: also start from the estimate's rotation composed with each
     /// rotation of a finite subgroup of SO(3) — 12 (tetrahedral), 24 (octahedral) or 60
     /// (icosahedral): every rotation lies within about 90°, 63° or 45° of one of them — at the estimate's
-    /// translation; each gets the coarsest width's steps, the [`SEARCH_KEEP`] best then the
-    /// whole schedule. 0: the estimate alone (a local refinement).
+    /// translation; each gets the coarsest width's steps, the [`SEARCH_KEEP`] that then fit
+    /// best at the finest width the whole schedule. 0: the estimate alone (a local
+    /// refinement; the library's default — the CLI's is 24).
     #[serde(default)]
     pub hypotheses: usize,
 }
@@ -607,7 +608,6 @@ pub fn refine(
     if cfg.hypotheses > 0 {
         // the coarsest width's steps from every start, then the best few to the end
         let coarse = &widths[..1.min(widths.len())];
-        let c0 = coarse.first().copied().unwrap_or(finest);
         let mut starts: Vec<(Pose, Fit)> = subgroup(cfg.hypotheses)
             .iter()
             .skip(1) // the identity: the estimate, refined above
@@ -620,7 +620,9 @@ pub fn refine(
                     coarse,
                     cfg,
                 );
-                (p, fit_in(model, &p, f, &scene, c0))
+                // ranked by the fit at the finest width: at the coarse one, many wrong
+                // rotations count as many inliers as the right one
+                (p, fit_in(model, &p, f, &scene, finest))
             })
             .collect();
         starts.sort_by(|a, b| a.1.ranking(&b.1));
@@ -655,6 +657,8 @@ pub struct RefineReport {
     pub no_frame: usize,
     /// Mean fitting time per estimate (ms; reading the frame not included).
     pub ms_per_object: f64,
+    /// The fit of each kept pose, in input order (`None`: no frame).
+    pub fits: Vec<Option<Fit>>,
 }
 
 /// Refines every estimate against the depth of its frame (`cond`'s half of `split`),
@@ -704,7 +708,12 @@ pub fn refine_estimates(
     }
     progress.start(estimates.len() as u64, "estimates");
     let jobs: Vec<(&(u32, u32), &Vec<usize>)> = by_image.iter().collect();
-    type Out = Vec<(usize, crate::dataset::results::Estimate, Option<bool>, f64)>;
+    type Out = Vec<(
+        usize,
+        crate::dataset::results::Estimate,
+        Option<(bool, Fit)>,
+        f64,
+    )>;
     let results: Vec<crate::Result<Out>> = jobs
         .par_iter()
         .map(|(key, idx)| {
@@ -766,7 +775,8 @@ pub fn refine_estimates(
                 if e.time >= 0.0 {
                     e.time += secs;
                 }
-                out.push((i, e, Some(r.accepted), fit_ms / idx.len() as f64));
+                let fit = if r.accepted { r.after } else { r.before };
+                out.push((i, e, Some((r.accepted, fit)), fit_ms / idx.len() as f64));
             }
             progress.inc(idx.len() as u64);
             Ok(out)
@@ -774,14 +784,16 @@ pub fn refine_estimates(
         .collect();
     progress.finish();
     let mut slots: Vec<Option<crate::dataset::results::Estimate>> = vec![None; estimates.len()];
+    let mut fits = vec![None; estimates.len()];
     let (mut accepted, mut kept, mut no_frame, mut ms, mut n_ms) = (0, 0, 0, 0.0, 0usize);
     for r in results {
         for (i, e, acc, t) in r? {
             match acc {
-                Some(true) => accepted += 1,
-                Some(false) => kept += 1,
+                Some((true, _)) => accepted += 1,
+                Some((false, _)) => kept += 1,
                 None => no_frame += 1,
             }
+            fits[i] = acc.map(|a| a.1);
             if acc.is_some() {
                 ms += t;
                 n_ms += 1;
@@ -795,6 +807,7 @@ pub fn refine_estimates(
         kept,
         no_frame,
         ms_per_object: if n_ms == 0 { 0.0 } else { ms / n_ms as f64 },
+        fits,
     })
 }
 

@@ -5,7 +5,8 @@ scene points, in one run: ADD(-S) recall and ms per object.
 1. A fresh synthetic test split (`ra6d synth --frames F --splits test --seed S`) and the
    start poses of benches/refine.py (every GT instance with visib_fract >= 0.1, turned
    8-15° about a random axis and moved 15-30 mm; seed S + 1).
-2. ra6d: `ra6d refine --kernel tukey --weight none` on the clean and on the aerosol depth,
+2. ra6d: `ra6d refine --kernel tukey --weight none --hypotheses 0` (a local refinement,
+   like the ICP it is compared with) on the clean and on the aerosol depth,
    on one thread (its sidecar's ms_per_object: the fitting time per estimate, the frame's
    decoding not counted) and on all cores (wall time of the command / estimates).
 3. Open3D (one thread, OMP_NUM_THREADS=1), per estimate: the scene points ra6d fits the
@@ -124,7 +125,7 @@ def main():
     for cond in ("clean", "aerosol"):
         out = os.path.join(ds, f"ra6d-{cond}.csv")
         cmd = [ra6d, "refine", "--dataset", ds, "--predictions", start, "--condition", cond,
-               "--kernel", "tukey", "--weight", "none", "--out", out, "-q"]
+               "--kernel", "tukey", "--weight", "none", "--hypotheses", "0", "--out", out, "-q"]
         ms1, wall2 = [], []
         for _ in range(a.repeats):
             C.run(cmd, threads=1)

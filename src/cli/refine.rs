@@ -61,10 +61,11 @@ pub struct Args {
     fix_rotations: bool,
     /// Global search over rotations: also start from the estimate's rotation composed
     /// with each rotation of the tetrahedral (12), octahedral (24) or icosahedral (60)
-    /// group, at its translation; the 3 best after the coarsest width go on to the end,
-    /// and the pose that fits the depth best is kept. For estimators whose rotations are
-    /// unreliable and translations good (about 20× the time at 60). 0: a local refinement.
-    #[arg(long, default_value_t = 0, value_parser = super::range::hypotheses)]
+    /// group, at its translation; each gets the coarsest width's steps, the 3 that then
+    /// fit best at the finest width go on to the end, and the pose that fits the depth
+    /// best is kept. For estimators whose rotations are unreliable and translations good
+    /// (about 10× a local refinement's time at 24, 20× at 60). 0: a local refinement.
+    #[arg(long, default_value_t = 24, value_parser = super::range::hypotheses)]
     hypotheses: usize,
     /// Refine only part I of N of the images (the split's image k, in (scene, image)
     /// order, when k mod N = I; estimates for images the split lacks go with part 0); the
