@@ -56,8 +56,15 @@ pub struct Args {
     refine: bool,
     /// With `--refine`: the global rotation search of `ra6d refine --hypotheses` (0, 12,
     /// 24 or 60 starts; 24 takes about 10× a local refinement's time).
-    #[arg(long, default_value_t = 0, value_parser = super::range::hypotheses, requires = "refine")]
+    #[arg(long, default_value_t = 24, value_parser = super::range::hypotheses, requires = "refine")]
     refine_hypotheses: usize,
+    /// Two-stage models: up to K localisations of each object per frame (the localiser's
+    /// centre votes' K strongest modes, at least half a diameter apart), each its own
+    /// crop and estimate. With `--refine`, the one that fits the depth best is kept;
+    /// without, all K are written (the localiser's best has the highest score, which
+    /// `eval` takes).
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=8))]
+    candidates: u32,
     /// Output CSV.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -132,6 +139,12 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let mut pred = Predictor::load(&args.model, &ds, &args.device)?;
     if let Some(n) = args.points {
         pred.set_points(n)?;
+    }
+    if args.candidates > 1 {
+        if pred.localiser.is_none() {
+            anyhow::bail!("--candidates needs a two-stage model (with a localiser)");
+        }
+        pred.candidates = args.candidates as usize;
     }
     if args.oracle_centres {
         if pred.localiser.is_none() {
@@ -238,6 +251,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
                 "seg_recall": c.seg_both as f64 / c.seg_truth.max(1) as f64,
                 "recall_with_gt_segmentation":
                     c.oracle_seg_localised as f64 / c.instances.max(1) as f64,
+                "recall_any_candidate": c.localised_any as f64 / c.instances.max(1) as f64,
             })
         };
         let objects: serde_json::Map<String, serde_json::Value> = by_obj
@@ -293,7 +307,11 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
                 ""
             }
         ));
-        rep.estimates = r.estimates.clone();
+        rep.estimates = if args.candidates > 1 {
+            best_fitting(&r.estimates, &r.fits)
+        } else {
+            r.estimates.clone()
+        };
         Some((r, weight))
     } else {
         None
@@ -320,6 +338,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         "model": args.model.display().to_string(),
         "model_config": pred.info.net,
         "fit": if pred.fit_coords { "coords" } else { "keypoints" },
+        "candidates": args.candidates,
         "objects": pred.info.objects,
         "dehaze": pred.info.dehaze,
         "variant": {
@@ -370,4 +389,73 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     ));
     println!("{}", out.display());
     Ok(Status::Ok)
+}
+
+/// Of several estimates of one object in one image (the localiser's candidates), the one
+/// whose refined pose fits the depth best ([`ra6d::refine::Fit::ranking`]; estimates
+/// without a fit rank last, ties keep the first); file order otherwise kept.
+fn best_fitting(
+    estimates: &[ra6d::dataset::results::Estimate],
+    fits: &[Option<ra6d::refine::Fit>],
+) -> Vec<ra6d::dataset::results::Estimate> {
+    let mut best: std::collections::BTreeMap<(u32, u32, u32), usize> = Default::default();
+    for (i, e) in estimates.iter().enumerate() {
+        let slot = best.entry((e.scene_id, e.im_id, e.obj_id)).or_insert(i);
+        let better = match (&fits[i], &fits[*slot]) {
+            (Some(a), Some(b)) => a.better_than(b),
+            (Some(_), None) => true,
+            _ => false,
+        };
+        if better {
+            *slot = i;
+        }
+    }
+    let keep: std::collections::BTreeSet<usize> = best.into_values().collect();
+    estimates
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| keep.contains(i))
+        .map(|(_, e)| e.clone())
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::best_fitting;
+    use ra6d::dataset::results::Estimate;
+    use ra6d::geometry::Pose;
+    use ra6d::refine::Fit;
+
+    #[test]
+    fn of_an_objects_candidates_the_best_fitting_is_kept() {
+        let e = |im: u32, obj: u32, score: f64| Estimate {
+            scene_id: 1,
+            im_id: im,
+            obj_id: obj,
+            score,
+            pose: Pose::identity(),
+            time: -1.0,
+        };
+        let fit = |inliers: usize, violations: usize| {
+            Some(Fit {
+                observed: 500,
+                inliers,
+                mean_residual_mm: 1.0,
+                violations,
+            })
+        };
+        // image 0: object 6's second candidate fits better (300 − 4·10 against 200);
+        // object 11 has one; image 1: a candidate without a fit loses to one with
+        let est = [
+            e(0, 6, 0.9),
+            e(0, 6, 0.5),
+            e(0, 11, 0.7),
+            e(1, 6, 0.9),
+            e(1, 6, 0.1),
+        ];
+        let fits = [fit(200, 0), fit(300, 10), fit(50, 0), None, fit(1, 0)];
+        let kept = best_fitting(&est, &fits);
+        let got: Vec<(u32, u32, f64)> = kept.iter().map(|e| (e.im_id, e.obj_id, e.score)).collect();
+        assert_eq!(got, [(0, 6, 0.5), (0, 11, 0.7), (1, 6, 0.1)]);
+    }
 }

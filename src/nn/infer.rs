@@ -114,6 +114,9 @@ pub struct Predictor {
     /// Diagnostics: the second stage on the ground-truth centres instead of the
     /// localiser's (the pose stage's own accuracy; not a method).
     pub oracle_centres: bool,
+    /// Two-stage models: up to this many localisations of each object per frame, each
+    /// its own crop and estimate (best first; 1: the localiser's best alone).
+    pub candidates: usize,
     /// Fit the second stage's poses to the coordinate head's dense model-frame
     /// correspondences instead of the voted keypoints (models with `coord_head`).
     pub fit_coords: bool,
@@ -182,6 +185,7 @@ impl Predictor {
             points: 0,
             localiser,
             oracle_centres: false,
+            candidates: 1,
             fit_coords: false,
             condition: None,
         })
@@ -297,7 +301,7 @@ impl Predictor {
         let dets = match &self.localiser {
             None => {
                 let view = self.view(&raw, &mut t)?;
-                self.predict_whole(&view, &k, &mut rng, &mut t)
+                self.predict_whole(&view, &k, &mut rng, &mut t, 1)
             }
             Some(loc) => {
                 // first stage: the localiser on the whole frame
@@ -308,7 +312,7 @@ impl Predictor {
                 let found = if self.oracle_centres {
                     self.gt_centres(f)?
                 } else {
-                    loc.predict_whole(&lview, &k, &mut rng, &mut lt)
+                    loc.predict_whole(&lview, &k, &mut rng, &mut lt, self.candidates)
                 };
                 t.localise_ms = tl.elapsed().as_secs_f64() * 1e3 - td;
                 // second stage: a metric crop around each localised object
@@ -349,14 +353,17 @@ impl Predictor {
         k: &crate::camera::Intrinsics,
         rng: &mut rand_chacha::ChaCha8Rng,
         t: &mut StageTimes,
+        modes: usize,
     ) -> Vec<Detection> {
-        self.predict_whole_probed(view, k, rng, t, &[], None)
+        self.predict_whole_probed(view, k, rng, t, &[], None, modes)
     }
 
     /// [`Self::predict_whole`], and with `probe` (a localiser under `--stage-report`,
     /// `labels` the frame's full-resolution classes) what the dense heads did: per
     /// class, segmented pixels against the ground truth, and the centre voted by the
-    /// pixels of the GT mask (the segmentation taken as perfect).
+    /// pixels of the GT mask (the segmentation taken as perfect). Two-stage localisers:
+    /// up to `modes` centres per object.
+    #[allow(clippy::too_many_arguments)]
     fn predict_whole_probed(
         &self,
         view: &data::View,
@@ -365,6 +372,7 @@ impl Predictor {
         t: &mut StageTimes,
         labels: &[u8],
         probe: Option<&mut Vec<PixelProbe>>,
+        modes: usize,
     ) -> Vec<Detection> {
         let ta = Instant::now();
         let mut cfg = self.info.net.clone();
@@ -409,18 +417,27 @@ impl Predictor {
         if let Some((ps, pc)) = pixels {
             // the dense heads' centres replace the points' (a localiser)
             let tv = Instant::now();
-            let centres = pixel_centres(&sample, &ps, &pc, classes, &self.mean_shift, 10);
+            // candidates further apart than half the diameter are other places
+            let exclusion: Vec<f64> = self.objects.diameters.iter().map(|d| 0.5 * d).collect();
+            let centres = pixel_centres(
+                &sample,
+                &ps,
+                &pc,
+                classes,
+                &self.mean_shift,
+                10,
+                modes.max(1),
+                &exclusion,
+            );
             if let Some(probe) = probe {
                 *probe = probe_pixels(&sample, &ps, &pc, classes, &self.mean_shift);
             }
             let mut out = Vec::new();
             for (ci, &obj_id) in self.objects.ids.iter().enumerate() {
-                let Some((c, score)) = centres[ci] else {
-                    continue;
-                };
-                let mut d =
-                    dets.iter()
-                        .find(|d| d.obj_id == obj_id)
+                for (j, &(c, score)) in centres[ci].iter().enumerate() {
+                    let mut d = dets
+                        .iter()
+                        .find(|d| d.obj_id == obj_id && j == 0)
                         .cloned()
                         .unwrap_or(Detection {
                             obj_id,
@@ -428,9 +445,10 @@ impl Predictor {
                             score,
                             centre: [0.0; 3],
                         });
-                d.centre = [c.x, c.y, c.z];
-                d.score = score;
-                out.push(d);
+                    d.centre = [c.x, c.y, c.z];
+                    d.score = score;
+                    out.push(d);
+                }
             }
             dets = out;
             t.voting_ms += tv.elapsed().as_secs_f64() * 1e3;
@@ -550,6 +568,8 @@ pub struct StageCheck {
     /// Instances whose centre, voted by the pixels of the GT mask alone, is within
     /// 0.25 d: the recall with a perfect segmentation.
     pub oracle_seg_localised: usize,
+    /// Instances with any of the localiser's candidates (`--candidates`) within 0.25 d.
+    pub localised_any: usize,
 }
 
 impl StageCheck {
@@ -565,6 +585,7 @@ impl StageCheck {
         self.seg_truth += o.seg_truth;
         self.seg_both += o.seg_both;
         self.oracle_seg_localised += o.oracle_seg_localised;
+        self.localised_any += o.localised_any;
     }
 
     /// Localiser recall (centre within 0.25 d).
@@ -611,8 +632,15 @@ impl Predictor {
         let mut rng = data::rng_for(seed, u64::from(f.scene.id), u64::from(f.im_id));
         let lview = loc.view(&raw, &mut t)?;
         let mut probe = Vec::new();
-        let found =
-            loc.predict_whole_probed(&lview, &k, &mut rng, &mut t, &labels, Some(&mut probe));
+        let found = loc.predict_whole_probed(
+            &lview,
+            &k,
+            &mut rng,
+            &mut t,
+            &labels,
+            Some(&mut probe),
+            self.candidates,
+        );
         let view = self.view(&raw, &mut t)?;
         let mut all = std::collections::BTreeMap::new();
         for (j, e) in gt.iter().enumerate() {
@@ -639,6 +667,13 @@ impl Predictor {
                 {
                     out.oracle_seg_localised += 1;
                 }
+            }
+            if found
+                .iter()
+                .filter(|d| d.obj_id == e.obj_id)
+                .any(|d| (Vector3::from(d.centre) - g).norm() / diam <= 0.25)
+            {
+                out.localised_any += 1;
             }
             let Some(d) = found.iter().find(|d| d.obj_id == e.obj_id) else {
                 continue;
@@ -667,8 +702,11 @@ impl Predictor {
 
 /// Centres from the dense heads: for each class, the pixels labelled as it that have
 /// depth vote (position + centre offset) and MeanShift finds the centre; the score is
-/// the share of the frame's pixels with depth in the centre cluster. `None` for a class
-/// with fewer than `min_pixels` pixels.
+/// the share of the frame's pixels with depth in the centre cluster. Up to `modes`
+/// centres per class, best first: each further one from the votes farther than
+/// `exclusion[cls − 1]` (m) from every centre found before. None for a class with fewer
+/// than `min_pixels` pixels (and no further one from fewer remaining votes).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn pixel_centres(
     sample: &data::Sample,
     seg: &[f32],
@@ -676,7 +714,9 @@ pub(crate) fn pixel_centres(
     classes: usize,
     ms: &MeanShiftConfig,
     min_pixels: usize,
-) -> Vec<Option<(Vector3<f64>, f64)>> {
+    modes: usize,
+    exclusion: &[f64],
+) -> Vec<Vec<(Vector3<f64>, f64)>> {
     let label = argmax_rows(seg, classes);
     let o = sample.origin.map(f64::from);
     let valid = sample.pix_valid.iter().filter(|&&v| v).count().max(1);
@@ -693,14 +733,19 @@ pub(crate) fn pixel_centres(
                     )
                 })
                 .collect();
-            if votes.len() < min_pixels {
-                return None;
-            }
             // MeanShift costs votes × seeds: an even subsample of at most 1,500 votes
-            let step = votes.len().div_ceil(1500);
-            let votes: Vec<Vector3<f64>> = votes.into_iter().step_by(step).collect();
-            let m = mean_shift(&votes, ms)?;
-            Some((m.centre, (m.inliers.len() * step) as f64 / valid as f64))
+            let step = votes.len().div_ceil(1500).max(1);
+            let mut left: Vec<Vector3<f64>> = votes.into_iter().step_by(step).collect();
+            let radius = exclusion.get(cls - 1).copied().unwrap_or(0.0);
+            let mut found = Vec::new();
+            while found.len() < modes && left.len() * step >= min_pixels {
+                let Some(m) = mean_shift(&left, ms) else {
+                    break;
+                };
+                found.push((m.centre, (m.inliers.len() * step) as f64 / valid as f64));
+                left.retain(|v| (v - m.centre).norm() > radius);
+            }
+            found
         })
         .collect()
 }
@@ -730,11 +775,11 @@ fn probe_pixels(
     for (i, &l) in sample.pix_labels.iter().enumerate() {
         onehot[i * classes + l as usize] = 1.0;
     }
-    let oracle = pixel_centres(sample, &onehot, ctr, classes, ms, 10);
+    let oracle = pixel_centres(sample, &onehot, ctr, classes, ms, 10, 1, &[]);
     (1..classes)
         .map(|cls| {
             let mut p = PixelProbe {
-                oracle_centre: oracle[cls - 1].map(|(c, _)| c),
+                oracle_centre: oracle[cls - 1].first().map(|(c, _)| *c),
                 ..PixelProbe::default()
             };
             let pixels = label.iter().zip(&sample.pix_labels).zip(&sample.pix_valid);

@@ -758,10 +758,32 @@ fn dense_heads_train_and_exact_pixel_offsets_vote_the_centre() {
         2,
         &super::voting::MeanShiftConfig::default(),
         10,
+        1,
+        &[],
     );
-    let (c, score) = found[0].unwrap();
+    let (c, score) = found[0][0];
     assert!((c - Vector3::new(0.0, 0.0, 0.7)).norm() < 1e-4, "{c}");
     assert!(score > 0.0 && score < 1.0);
+    // two places: 15 of the box's pixels vote for the GT centre, 10 for a point 0.3 m
+    // to its side; asked for 2 candidates at least 0.1 m apart, both, the larger first
+    let ms = super::voting::MeanShiftConfig::default();
+    let mut ctr2 = t.pix_ctr.clone();
+    for &i in &on[15..] {
+        ctr2[i * 3] += 0.3;
+    }
+    let two = super::infer::pixel_centres(&s, &seg, &ctr2, 2, &ms, 10, 2, &[0.1]);
+    assert_eq!(two[0].len(), 2, "{two:?}");
+    assert!((two[0][0].0 - Vector3::new(0.0, 0.0, 0.7)).norm() < 1e-4);
+    assert!((two[0][1].0 - Vector3::new(0.3, 0.0, 0.7)).norm() < 1e-4);
+    assert!(
+        (two[0][0].1 / two[0][1].1 - 1.5).abs() < 1e-9,
+        "15 against 10 votes"
+    );
+    // one asked for, or the other place within the exclusion radius: the larger alone
+    for (modes, radius) in [(1, 0.1), (2, 0.5)] {
+        let one = super::infer::pixel_centres(&s, &seg, &ctr2, 2, &ms, 10, modes, &[radius]);
+        assert_eq!(one[0].len(), 1, "{modes} {radius}: {one:?}");
+    }
     // the dense heads have their shapes and their losses fall on a fixed batch
     let base = Device::flex();
     base.seed(5);

@@ -597,6 +597,68 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         let v = r["overall"][k].as_f64().unwrap_or(-1.0);
         assert!((0.0..=1.0).contains(&v), "{k}: {r}");
     }
+    // several localisations per object: every candidate's estimate is written; with
+    // --refine the best-fitting one of each object and image alone; the recall of any
+    // candidate is at least the best one's
+    let rows = |p: &Path| {
+        let e = ra6d::dataset::results::read_estimates(p, Default::default())
+            .unwrap()
+            .estimates;
+        let keys: std::collections::BTreeSet<_> =
+            e.iter().map(|e| (e.scene_id, e.im_id, e.obj_id)).collect();
+        (e.len(), keys.len())
+    };
+    let (one, _) = rows(&out);
+    let many = d.path().join("p/many.csv");
+    let infer_many = |extra: &[&str]| {
+        let mut a = vec![
+            "infer",
+            "--dataset",
+            s(d.path()),
+            "--model",
+            s(&m),
+            "--out",
+            s(&many),
+            "--candidates",
+            "3",
+            "--jobs",
+            "1",
+        ];
+        a.extend_from_slice(extra);
+        ra6d(&a)
+    };
+    infer_many(&["--stage-report", s(&report)]).expect_code(0);
+    let (n, keys) = rows(&many);
+    assert!(
+        n >= one && keys <= n,
+        "{n} rows, {keys} objects, {one} with one candidate"
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let any = r["overall"]["recall_any_candidate"].as_f64().unwrap();
+    assert!(any >= r["overall"]["recall"].as_f64().unwrap(), "{r}");
+    infer_many(&["--refine", "--refine-hypotheses", "0"]).expect_code(0);
+    let (n_refined, keys_refined) = rows(&many);
+    assert_eq!(n_refined, keys_refined, "one estimate per object and image");
+    assert_eq!(keys_refined, keys);
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&many))).unwrap())
+            .unwrap();
+    assert_eq!(side["candidates"], 3, "{side}");
+    // a whole-frame model has no localiser to ask, and 0 candidates is no setting
+    for (model, k) in [(&loc, "2"), (&m, "0")] {
+        let o = ra6d(&[
+            "infer",
+            "--dataset",
+            s(d.path()),
+            "--model",
+            s(model),
+            "--candidates",
+            k,
+        ]);
+        o.expect_code(2);
+        assert!(o.stderr.contains("candidates"), "{}", o.stderr);
+    }
     // on the GT centres every instance gets a crop, so every object of a frame an estimate
     let o = ra6d(&[
         "infer",
