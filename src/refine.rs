@@ -60,7 +60,7 @@ pub struct RefineConfig {
     /// (icosahedral): every rotation lies within about 90°, 63° or 45° of one of them — at the estimate's
     /// translation; each gets the coarsest width's steps, the [`SEARCH_KEEP`] that then fit
     /// best at the finest width the whole schedule. 0: the estimate alone (a local
-    /// refinement; the library's default — the CLI's is 24).
+    /// refinement; the default here and in `ra6d refine`; `infer --refine` uses 24).
     #[serde(default)]
     pub hypotheses: usize,
 }

@@ -64,8 +64,9 @@ pub struct Args {
     /// group, at its translation; each gets the coarsest width's steps, the 3 that then
     /// fit best at the finest width go on to the end, and the pose that fits the depth
     /// best is kept. For estimators whose rotations are unreliable and translations good
-    /// (about 10× a local refinement's time at 24, 20× at 60). 0: a local refinement.
-    #[arg(long, default_value_t = 24, value_parser = super::range::hypotheses)]
+    /// (about 10× a local refinement's time at 24, 20× at 60); from estimates already
+    /// within ~15° it costs accuracy (docs/benchmarks.md). 0: a local refinement.
+    #[arg(long, default_value_t = 0, value_parser = super::range::hypotheses)]
     hypotheses: usize,
     /// Refine only part I of N of the images (the split's image k, in (scene, image)
     /// order, when k mod N = I; estimates for images the split lacks go with part 0); the
