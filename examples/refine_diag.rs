@@ -11,29 +11,20 @@ use ra6d::dataset::bop::read_scene_gt;
 use ra6d::dataset::results::{read_estimates, RotationCheck};
 use ra6d::dataset::{Condition, Dataset};
 use ra6d::geometry::pose::Pose;
+use ra6d::metrics::ModelPoints;
 use ra6d::refine::{refine, RefineConfig, RefineFrame, RefineModel};
 use std::collections::BTreeMap;
 use std::path::Path;
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;
 
-fn add(m: &RefineModel, a: &Pose, b: &Pose, symmetric: bool) -> f64 {
-    let (pts, _) = m.samples();
-    let pa: Vec<_> = pts.iter().map(|p| a.transform(p)).collect();
-    let pb: Vec<_> = pts.iter().map(|p| b.transform(p)).collect();
-    let s: f64 = if symmetric {
-        pa.iter()
-            .map(|p| {
-                pb.iter()
-                    .map(|q| (p - q).norm_squared())
-                    .fold(f64::INFINITY, f64::min)
-                    .sqrt()
-            })
-            .sum()
+/// ADD, or ADD-S for a symmetric object, over the refinement's surface samples.
+fn add(points: &ModelPoints, a: &Pose, b: &Pose, symmetric: bool) -> f64 {
+    if symmetric {
+        points.adds(a, b)
     } else {
-        pa.iter().zip(&pb).map(|(p, q)| (p - q).norm()).sum()
-    };
-    s / pts.len() as f64
+        points.add(a, b)
+    }
 }
 
 fn main() -> Res<()> {
@@ -50,12 +41,13 @@ fn main() -> Res<()> {
     let estimates = read_estimates(Path::new(csv), RotationCheck::Strict)?.estimates;
     let info = ra6d::dataset::bop::read_models_info(&ds.models_info_path())?;
     let cfg = RefineConfig::default();
-    let mut models: BTreeMap<u32, RefineModel> = BTreeMap::new();
+    let mut models: BTreeMap<u32, (RefineModel, ModelPoints)> = BTreeMap::new();
     for (id, mi) in &info {
         let mesh = ra6d::io::mesh::load_mesh(&ds.mesh_path(*id))?;
         let m = RefineModel::new(&mesh, mi.diameter, cfg.samples, u64::from(*id))
             .map_err(|e| e.message.clone())?;
-        models.insert(*id, m);
+        let pts = ModelPoints::new(m.samples().0.to_vec());
+        models.insert(*id, (m, pts));
     }
     let frames: BTreeMap<(u32, u32), ra6d::dataset::FrameRef> = ds
         .frames(split, &[])?
@@ -92,7 +84,7 @@ fn main() -> Res<()> {
             k,
             reliability: None,
         };
-        let m = &models[&e.obj_id];
+        let (m, pts) = &models[&e.obj_id];
         let sym = info[&e.obj_id].is_symmetric();
         let re = refine(m, &e.pose, &frame, &cfg);
         let rg = refine(m, &gt, &frame, &cfg);
@@ -107,8 +99,8 @@ fn main() -> Res<()> {
             rg.before.inliers,
             rg.before.violations,
             rg.before.score(),
-            add(m, &e.pose, &gt, sym),
-            add(m, &rg.pose, &gt, sym),
+            add(pts, &e.pose, &gt, sym),
+            add(pts, &rg.pose, &gt, sym),
             m.diameter,
             (((e.pose.r.transpose() * gt.r).trace() - 1.0) / 2.0)
                 .clamp(-1.0, 1.0)

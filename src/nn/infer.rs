@@ -435,16 +435,16 @@ impl Predictor {
             let mut out = Vec::new();
             for (ci, &obj_id) in self.objects.ids.iter().enumerate() {
                 for (j, &(c, score)) in centres[ci].iter().enumerate() {
-                    let mut d = dets
-                        .iter()
-                        .find(|d| d.obj_id == obj_id && j == 0)
-                        .cloned()
-                        .unwrap_or(Detection {
-                            obj_id,
-                            pose: Pose::new(nalgebra::Matrix3::identity(), c * 1000.0),
-                            score,
-                            centre: [0.0; 3],
-                        });
+                    // the whole-frame vote's pose goes with the best candidate only
+                    let whole = (j == 0)
+                        .then(|| dets.iter().find(|d| d.obj_id == obj_id))
+                        .flatten();
+                    let mut d = whole.cloned().unwrap_or(Detection {
+                        obj_id,
+                        pose: Pose::new(nalgebra::Matrix3::identity(), c * 1000.0),
+                        score,
+                        centre: [0.0; 3],
+                    });
                     d.centre = [c.x, c.y, c.z];
                     d.score = score;
                     out.push(d);
