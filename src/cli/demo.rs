@@ -5,10 +5,11 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// Run the whole RA6D pipeline on the shipped sample data, writing only into --out:
-/// copy the test split, dehaze it (restored RGB + attention maps), build the AGP files,
+/// render a test split with the shipped objects (or copy the shipped one), dehaze it (restored RGB + attention maps), build the AGP files,
 /// estimate poses with the shipped teacher (clean frames), RA6D student and FFB6D
 /// baseline (aerosol frames), score them (ADD(-S) < 0.1 d), draw the poses, and print
-/// the comparison and timing tables. Every step is an ordinary `ra6d` command, echoed on
+/// per model its accuracy, AUC and mean error, the per-object comparison and the timing
+/// tables. Every step is an ordinary `ra6d` command, echoed on
 /// stderr so that it can be rerun by hand.
 #[derive(Debug, clap::Args)]
 #[command(long_about)]
@@ -21,7 +22,16 @@ pub struct Args {
     /// Output folder (created; the sample data is never written to).
     #[arg(long, default_value = "ra6d-demo")]
     out: PathBuf,
+    /// Test frames per object, rendered by `ra6d synth --splits test --seed 1218`
+    /// (cluttered scenes from a seed no shipped model was trained or tuned on), so that the
+    /// accuracies are more than 0 or 100 %; 0 scores the shipped `sample_data/test` (one
+    /// frame per object) instead.
+    #[arg(long, default_value_t = 4)]
+    frames: usize,
 }
+
+/// The seed of the demo's rendered test split (not one any shipped model was tuned on).
+const DEMO_SEED: u64 = 1218;
 
 fn copy_tree(from: &Path, to: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(to)?;
@@ -99,19 +109,37 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     if data.exists() {
         std::fs::remove_dir_all(&data)?;
     }
-    // the dataset without the shipped models' weights and predictions
-    std::fs::create_dir_all(data.join("models"))?;
-    for e in std::fs::read_dir(&models)? {
-        let e = e?;
-        if e.file_type()?.is_file() {
-            std::fs::copy(e.path(), data.join("models").join(e.file_name()))?;
+    let ds = s(&data);
+    if args.frames > 0 {
+        // a fresh test split of the same objects (synth writes their models too)
+        step(
+            &ui,
+            &[
+                "synth".into(),
+                "--out".into(),
+                ds.clone(),
+                "--splits".into(),
+                "test".into(),
+                "--frames".into(),
+                args.frames.to_string(),
+                "--seed".into(),
+                DEMO_SEED.to_string(),
+            ],
+        )?;
+    } else {
+        // the dataset without the shipped models' weights and predictions
+        std::fs::create_dir_all(data.join("models"))?;
+        for e in std::fs::read_dir(&models)? {
+            let e = e?;
+            if e.file_type()?.is_file() {
+                std::fs::copy(e.path(), data.join("models").join(e.file_name()))?;
+            }
         }
+        copy_tree(&src_data.join("test"), &data.join("test"))?;
+        ui.info(format!("copied {}/test into {}", s(&src_data), s(&data)));
     }
-    copy_tree(&src_data.join("test"), &data.join("test"))?;
-    ui.info(format!("copied {}/test into {}", s(&src_data), s(&data)));
     let ra6d = models.join("ra6d");
     let dehaze_model = ra6d.join("dehaze");
-    let ds = s(&data);
     let mut dehaze: Vec<String> = vec!["dehaze".into(), "--dataset".into(), ds.clone()];
     if dehaze_model.join("config.json").exists() {
         dehaze.extend([
@@ -162,24 +190,15 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let json = step(&ui, &eval_args)?;
     let eval_path = args.out.join("eval.json");
     ra6d::io::write_bytes_atomic(&eval_path, json.as_bytes())?;
-    let comparison = step(
-        &ui,
-        &[
-            "table".into(),
-            s(&eval_path),
-            "--kind".into(),
-            "comparison".into(),
-        ],
-    )?;
-    let timing = step(
-        &ui,
-        &[
-            "table".into(),
-            s(&eval_path),
-            "--kind".into(),
-            "timing".into(),
-        ],
-    )?;
+    let table = |kind: &str| {
+        step(
+            &ui,
+            &["table".into(), s(&eval_path), "--kind".into(), kind.into()],
+        )
+    };
+    let overview = table("summary")?;
+    let comparison = table("comparison")?;
+    let timing = table("timing")?;
     step(
         &ui,
         &[
@@ -192,10 +211,20 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             s(&args.out.join("render")),
         ],
     )?;
+    let frames = if args.frames > 0 {
+        format!(
+            "{} cluttered test frames per object rendered with seed {DEMO_SEED}",
+            args.frames
+        )
+    } else {
+        "the shipped test frames, one per object".to_string()
+    };
     let report = format!(
-        "# ra6d demo\n\nADD(-S) accuracy (%) at 0.1 × diameter on the sample test frames (one per object: \
-         a smoke test of the pipeline, not a benchmark — see docs/results.md):\n\n{comparison}\n\
-         Per-frame milliseconds (4 frames, two at a time, with the first call's warm-up; the benchmark is in docs/benchmarks.md):\n\n{timing}\n"
+        "# ra6d demo\n\nADD(-S) at 0.1 × diameter on {frames} (a check of the pipeline; \
+         the benchmark, on hundreds of frames, is in docs/results.md). Accuracy and AUC (%) \
+         are means over the objects, the error (mm) over the instances with an estimate:\n\n{overview}\n\
+         Accuracy (%) per object:\n\n{comparison}\n\
+         Per-frame milliseconds (two frames at a time, with the first call's warm-up; the benchmark is in docs/benchmarks.md):\n\n{timing}\n"
     );
     ra6d::io::write_bytes_atomic(&args.out.join("report.md"), report.as_bytes())?;
     super::print_stdout(&report)?;

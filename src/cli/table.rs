@@ -37,6 +37,9 @@ enum Kind {
     /// The BOP Challenge's per-dataset table: AR, AR_VSD, AR_MSSD, AR_MSPD, time per
     /// image (from `ra6d eval --metrics vsd,mssd,mspd --format json`).
     Bop,
+    /// Per method × condition: instances, accuracy %, AUC %, mean error (mm), instances
+    /// without an estimate.
+    Summary,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -98,6 +101,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         Kind::Comparison => TableKind::Comparison,
         Kind::Ablation => TableKind::Ablation,
         Kind::Timing => TableKind::Timing,
+        Kind::Summary => TableKind::Summary,
         Kind::Bop => TableKind::Bop,
     };
     let format = match args.format {

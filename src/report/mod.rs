@@ -89,6 +89,9 @@ pub enum TableKind {
     /// The BOP Challenge's per-dataset table: AR, AR_VSD, AR_MSSD, AR_MSPD, time per
     /// image (summaries from `eval --metrics vsd,mssd,mspd`).
     Bop,
+    /// Rows method × condition: instances, mean accuracy %, mean AUC %, mean error (mm)
+    /// and instances without an estimate.
+    Summary,
 }
 
 fn meta_str(s: &EvalSummary, key: &str) -> Option<String> {
@@ -159,6 +162,67 @@ pub fn build(kind: TableKind, summaries: &[EvalSummary]) -> Table {
         TableKind::Ablation => ablation(summaries),
         TableKind::Timing => timing(summaries),
         TableKind::Bop => bop(summaries),
+        TableKind::Summary => overview(summaries),
+    }
+}
+
+/// One row per summary: instances, mean accuracy and AUC over the objects (%), the mean
+/// ADD(-S) error (mm) over the instances with an estimate, and the instances without one.
+fn overview(summaries: &[EvalSummary]) -> Table {
+    let header: Vec<String> = [
+        "condition",
+        "method",
+        "instances",
+        "accuracy",
+        "AUC",
+        "mean_error_mm",
+        "no_estimate",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut align = vec![Align::Left, Align::Left];
+    align.extend(std::iter::repeat_n(Align::Right, 5));
+    let labels = method_labels(summaries);
+    let rows = summaries
+        .iter()
+        .zip(labels)
+        .map(|(s, label)| {
+            let n: usize = s.objects.iter().map(|o| o.n).sum();
+            let missing: usize = s.objects.iter().map(|o| o.missing).sum();
+            let auc = if s.objects.is_empty() {
+                MISSING.into()
+            } else {
+                pct(s.objects.iter().map(|o| o.auc).sum::<f64>() / s.objects.len() as f64)
+            };
+            // weighted by the instances that have an estimate (what each object's mean is over)
+            let (sum, k) = s.objects.iter().fold((0.0, 0usize), |(sum, k), o| {
+                let with = o.n - o.missing.min(o.n);
+                match o.mean_error_mm {
+                    Some(e) if with > 0 => (sum + e * with as f64, k + with),
+                    _ => (sum, k),
+                }
+            });
+            let err = if k > 0 {
+                Cell::from(format!("{:.1}", sum / k as f64))
+            } else {
+                Cell::from(MISSING)
+            };
+            vec![
+                condition_label(s).into(),
+                label.into(),
+                Cell::from(n.to_string()),
+                pct(s.mean_accuracy),
+                auc,
+                err,
+                Cell::from(missing.to_string()),
+            ]
+        })
+        .collect();
+    Table {
+        header,
+        align,
+        rows,
     }
 }
 
@@ -613,6 +677,28 @@ mod tests {
         );
         let csv = t.render(TableFormat::Csv);
         assert!(csv.contains("no dehaze,false,true,25.0"), "{csv}");
+    }
+
+    #[test]
+    fn summary_weights_the_mean_error_by_the_instances_with_an_estimate() {
+        let mut s = summary("RA6D", "aerosol", &[("cat", 0.5), ("glue", 0.25)], true);
+        // cat: 10 instances, 2 without an estimate, 10 mm over the other 8;
+        // glue: 4 instances, all estimated, 40 mm → (8·10 + 4·40) / 12 = 20.0 mm
+        s.objects[0].missing = 2;
+        s.objects[0].mean_error_mm = Some(10.0);
+        s.objects[0].auc = 0.5;
+        s.objects[1].n = 4;
+        s.objects[1].mean_error_mm = Some(40.0);
+        s.objects[1].auc = 0.7;
+        let mut none = summary("FFB6D", "aerosol", &[("cat", 0.0)], false);
+        none.objects[0].missing = 10;
+        let t = build(TableKind::Summary, &[s, none]);
+        assert_eq!(
+            t.render(TableFormat::Csv),
+            "condition,method,instances,accuracy,AUC,mean_error_mm,no_estimate\n\
+             aerosol,RA6D,14,37.5,60.0,20.0,2\n\
+             aerosol,FFB6D,10,0.0,50.0,–,10\n"
+        );
     }
 
     #[test]
