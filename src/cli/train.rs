@@ -274,7 +274,23 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let bar = ui.progress();
     let info = train(&ds, &opts, &|line| ui.info(line), &bar)?;
     if let Some(dir) = &args.localiser {
-        copy_dir(dir, &args.out.join(ra6d::nn::infer::LOCALISER_DIR))?;
+        let to = args.out.join(ra6d::nn::infer::LOCALISER_DIR);
+        copy_dir(dir, &to)?;
+        // a student's localiser dehazes with the model it was trained with: the one this
+        // stage copied into MODEL_DIR/dehaze/ (infer looks there), else its own copy
+        let own = dir.join("dehaze");
+        if own.join("config.json").exists() {
+            let shared = args.out.join("dehaze");
+            let same = ["config.json", "model.safetensors"].iter().all(|f| {
+                matches!(
+                    (std::fs::read(own.join(f)), std::fs::read(shared.join(f))),
+                    (Ok(a), Ok(b)) if a == b
+                )
+            });
+            if !same {
+                copy_dir(&own, &to.join("dehaze"))?;
+            }
+        }
     }
     ui.info(format!(
         "{}: {} epochs on {} in {:.0} s",

@@ -146,11 +146,23 @@ impl Predictor {
     /// Loads `model_dir` and the keypoints of its objects from `ds`.
     /// `device`: `cpu` or `cuda` (see [`super::device`]).
     pub fn load(model_dir: &Path, ds: &Dataset, device: &str) -> Result<Predictor> {
+        Self::load_in(model_dir, None, ds, device)
+    }
+
+    /// [`Self::load`]; `outer`: the two-stage model directory that holds this one (a
+    /// localiser), where a relative dehazing model is looked for after `model_dir`.
+    fn load_in(
+        model_dir: &Path,
+        outer: Option<&Path>,
+        ds: &Dataset,
+        device: &str,
+    ) -> Result<Predictor> {
         let dev = super::device(device)?;
         let (info, net) = model::load(model_dir, &dev)?;
         let objects = model::objects(&info, ds)?;
+        let bases: Vec<&Path> = std::iter::once(model_dir).chain(outer).collect();
         let dehaze = match &info.dehaze {
-            Some(spec) if info.is_student() => Some(spec.restorer(model_dir)?),
+            Some(spec) if info.is_student() => Some(spec.restorer_in(&bases)?),
             _ => None,
         };
         let localiser = if info.net.crop.is_some() {
@@ -162,7 +174,7 @@ impl Predictor {
                     format!("a two-stage model needs its localiser in {}", dir.display()),
                 ));
             }
-            let l = Predictor::load(&dir, ds, device)?;
+            let l = Predictor::load_in(&dir, Some(model_dir), ds, device)?;
             if l.info.net.crop.is_some() || l.info.is_student() != info.is_student() {
                 return Err(Error::invalid(
                     dir.join("config.json"),

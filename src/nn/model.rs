@@ -27,16 +27,40 @@ impl DehazeSpec {
     /// The restoration it names; a relative `model` path is taken from `base` (the pose
     /// model directory), then from the working directory.
     pub fn restorer(&self, base: &Path) -> crate::Result<crate::attention::Restorer> {
+        self.restorer_in(&[base])
+    }
+
+    /// [`Self::restorer`] with a relative `model` path looked up in each of `bases` in
+    /// turn (a two-stage model's localiser: its own folder, then the model's, whose
+    /// `dehaze/` both stages share), then in the working directory. A path found in none
+    /// is an error naming it under the first base.
+    pub fn restorer_in(&self, bases: &[&Path]) -> crate::Result<crate::attention::Restorer> {
         use crate::attention::{CapParams, DcpParams, Restorer};
         match self.method.as_str() {
             "net" => {
                 let m = self.model.as_ref().ok_or_else(|| {
                     crate::Error::Usage("dehaze method net needs a model directory".into())
                 })?;
-                let dir = if m.is_absolute() || !base.join(m).exists() {
+                let dir = if m.is_absolute() {
+                    m.clone()
+                } else if let Some(b) = bases.iter().find(|b| b.join(m).exists()) {
+                    b.join(m)
+                } else if m.exists() || bases.is_empty() {
                     m.clone()
                 } else {
-                    base.join(m)
+                    let config = bases[0].join("config.json");
+                    return Err(crate::Error::invalid(
+                        config,
+                        "dehaze.model",
+                        format!(
+                            "no dehazing model at {}",
+                            bases
+                                .iter()
+                                .map(|b| b.join(m).display().to_string())
+                                .collect::<Vec<_>>()
+                                .join(" or ")
+                        ),
+                    ));
                 };
                 Ok(Restorer::Net(std::sync::Arc::new(
                     crate::attention::net::Dehazer::load(&dir)?,

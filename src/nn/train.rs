@@ -1006,6 +1006,9 @@ pub fn train(
         ));
         info.history.push(entry);
         info.epochs_done = epoch + 1;
+        // new weights: the batch-norm statistics of an earlier end (a resumed, finished
+        // run given more epochs) no longer describe them
+        info.precise_bn = false;
         save_checkpoint(&opts.out, &info, &net, &optim)?;
     }
     if info.epochs_done == tc.epochs && !info.precise_bn {

@@ -389,18 +389,22 @@ fn demo_runs_the_pipeline_without_writing_into_the_sample_data() {
         .collect();
     let t = tempfile::tempdir().unwrap();
     let out = t.path().join("demo");
-    // from a directory without sample_data/: the source tree's is found
-    let o = crate::util::ra6d_in(Some(t.path()), &["demo", "--out", "demo"]);
+    // from a directory without sample_data/: the source tree's is found; one rendered
+    // test frame per object (the default renders 4)
+    let o = crate::util::ra6d_in(Some(t.path()), &["demo", "--out", "demo", "--frames", "1"]);
     o.expect_code(0);
-    // the comparison table (teacher on clean frames, the students on aerosol frames)
-    // and the timing table
+    // the summary and comparison tables (teacher on clean frames, the students on
+    // aerosol frames) and the timing table
     for want in [
         "| clean",
         "| aerosol",
         "teacher",
         "ra6d",
         "ffb6d-aerosol",
+        "AUC",
+        "mean_error_mm",
         "network_ms",
+        "rendered with seed 1218",
     ] {
         assert!(o.stdout.contains(want), "{want} missing from\n{}", o.stdout);
     }
@@ -503,6 +507,91 @@ fn a_restoration_first_student_completes_its_depth_in_training_and_inference() {
     );
     o.expect_code(2);
     assert!(o.stderr.contains("--depth-completion"), "{}", o.stderr);
+}
+
+#[test]
+fn a_two_stage_student_with_a_learned_dehazer_shares_it_between_its_stages() {
+    let d = data_copy();
+    let m = |n: &str| d.path().join("m").join(n);
+    let dehaze = sample_data().join("models/dehaze");
+    let crop = |out: &Path, extra: &[&str]| {
+        let mut a = vec![
+            "train",
+            "--dataset",
+            s(d.path()),
+            "--preset",
+            "tiny-crop",
+            "--batch",
+            "2",
+            "--epochs",
+            "1",
+            "--out",
+            s(out),
+        ];
+        a.extend_from_slice(extra);
+        ra6d(&a)
+    };
+    let (tl, tm, sl, sm) = (m("tl"), m("tm"), m("sl"), m("sm"));
+    train_tiny(d.path(), &tl, &["--role", "teacher", "--epochs", "1"]).expect_code(0);
+    crop(&tm, &["--role", "teacher", "--localiser", s(&tl)]).expect_code(0);
+    let student = [
+        "--role",
+        "student",
+        "--dehaze",
+        "net",
+        "--dehaze-model",
+        s(&dehaze),
+    ];
+    let mut a = student.to_vec();
+    a.extend_from_slice(&["--teacher", s(&tl), "--epochs", "1"]);
+    train_tiny(d.path(), &sl, &a).expect_code(0);
+    assert!(sl.join("dehaze/config.json").is_file());
+    let mut a = student.to_vec();
+    a.extend_from_slice(&["--teacher", s(&tm), "--localiser", s(&sl)]);
+    crop(&sm, &a).expect_code(0);
+    // one copy of the one dehazer: MODEL_DIR/dehaze/, which the localiser's relative
+    // `dehaze` is found in (it used to fail with "dehaze/config.json: No such file")
+    assert!(sm.join("dehaze/model.safetensors").is_file());
+    assert!(!sm.join("localiser/dehaze").exists());
+    let out = d.path().join("p/s.csv");
+    let o = ra6d(&[
+        "infer",
+        "--dataset",
+        s(d.path()),
+        "--model",
+        s(&sm),
+        "--condition",
+        "aerosol",
+        "--jobs",
+        "1",
+        "--out",
+        s(&out),
+    ]);
+    o.expect_code(0);
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&out))).unwrap())
+            .unwrap();
+    assert!(
+        side["timing_ms"]["dehaze"].as_f64().unwrap() > 0.0,
+        "{side}"
+    );
+    // without the shared dehazer: an error naming where it was looked for, exit 2
+    std::fs::remove_dir_all(sm.join("dehaze")).unwrap();
+    let o = ra6d(&[
+        "infer",
+        "--dataset",
+        s(d.path()),
+        "--model",
+        s(&sm),
+        "--out",
+        s(&d.path().join("p/t.csv")),
+    ]);
+    o.expect_code(2);
+    assert!(
+        o.stderr.contains("dehaze.model") && o.stderr.contains("no dehazing model at"),
+        "{}",
+        o.stderr
+    );
 }
 
 #[test]
@@ -788,11 +877,20 @@ fn resume_keeps_the_checkpoints_head_scale() {
         serde_json::from_str(&std::fs::read_to_string(&cfg_path).unwrap()).unwrap();
     cfg["net"]["head_scale"] = serde_json::json!(0.5);
     std::fs::write(&cfg_path, serde_json::to_string(&cfg).unwrap()).unwrap();
-    train("2", true).expect_code(0);
+    let o = train("2", true);
+    o.expect_code(0);
     let after: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&cfg_path).unwrap()).unwrap();
     assert_eq!(after["net"]["head_scale"], 0.5);
     assert_eq!(after["epochs_done"], 2);
+    // the finished run's batch-norm statistics are of epoch 1's weights: re-estimated
+    // after epoch 2 (a finished run given more epochs used to keep them)
+    assert!(
+        o.stderr.contains("batch-norm statistics re-estimated"),
+        "{}",
+        o.stderr
+    );
+    assert_eq!(after["precise_bn"], true);
     // another head width is another network: refused, naming the checkpoint
     let mut cfg = after.clone();
     cfg["net"]["head_width"] = serde_json::json!(16);
