@@ -141,7 +141,14 @@ impl ModelInfo {
             Role::Teacher => "teacher".into(),
             Role::Student => {
                 let v = &self.train.variant;
-                if v.no_attention && v.no_distill && v.no_dehaze && v.from_scratch {
+                // raw aerosol RGB, the 9-D cloud, no distillation, both losses: FFB6D
+                // trained on aerosol frames (from scratch or fine-tuned from the teacher)
+                if v.no_attention
+                    && v.no_distill
+                    && v.no_dehaze
+                    && !v.no_kp_loss
+                    && v.depth_completion.is_none()
+                {
                     "ffb6d-aerosol".into()
                 } else if let (Some(c), true, true, false) = (
                     v.depth_completion,
