@@ -690,6 +690,7 @@ mod tests {
         s.objects[1].n = 4;
         s.objects[1].mean_error_mm = Some(40.0);
         s.objects[1].auc = 0.7;
+        // no estimate at all: no mean error (– in the text formats, empty in CSV)
         let mut none = summary("FFB6D", "aerosol", &[("cat", 0.0)], false);
         none.objects[0].missing = 10;
         let t = build(TableKind::Summary, &[s, none]);
@@ -697,7 +698,7 @@ mod tests {
             t.render(TableFormat::Csv),
             "condition,method,instances,accuracy,AUC,mean_error_mm,no_estimate\n\
              aerosol,RA6D,14,37.5,60.0,20.0,2\n\
-             aerosol,FFB6D,10,0.0,50.0,–,10\n"
+             aerosol,FFB6D,10,0.0,50.0,,10\n"
         );
     }
 
