@@ -217,7 +217,10 @@ pub fn write_safetensors_atomic<M: burn::store::ModuleSnapshot>(
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp"));
+    // the writer's prefix and process id, so that a kill during burn's own write (which
+    // goes through a further temporary, `TMP.PID-N.tmp`) leaves names the sweep knows
+    sweep_stale_once(dir);
+    let tmp = dir.join(format!("{TMP_PREFIX}{}-{name}", std::process::id()));
     module
         .save_into(&mut SafetensorsStore::from_file(&tmp).overwrite(true))
         .map_err(|e| Error::malformed(path, "weights", e))?;
@@ -228,4 +231,29 @@ pub fn write_safetensors_atomic<M: burn::store::ModuleSnapshot>(
         let _ = std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o644));
     }
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_sweep_removes_what_a_killed_weights_write_left() {
+        // a kill during burn's write of our temporary leaves `TMP.PID-N.tmp` beside it;
+        // 4294967294 is no process (Linux pids stay below 2^22)
+        let d = tempfile::tempdir().unwrap();
+        let dead = format!("{TMP_PREFIX}4294967294-model.safetensors.4294967294-2.tmp");
+        let mine = format!("{TMP_PREFIX}{}-model.safetensors", std::process::id());
+        for n in [&dead, &mine, &"model.safetensors".to_string()] {
+            std::fs::write(d.path().join(n), b"x").unwrap();
+        }
+        let removed = sweep_stale(d.path());
+        let left = |n: &str| d.path().join(n).exists();
+        if cfg!(target_os = "linux") {
+            assert_eq!(removed, 1);
+            assert!(!left(&dead));
+        }
+        assert!(left(&mine), "a running writer's temporary stays");
+        assert!(left("model.safetensors"));
+    }
 }
