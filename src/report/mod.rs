@@ -73,9 +73,23 @@ pub const MISSING: &str = "–";
 pub const CHECK: &str = "✓";
 
 /// The stages of a timing table, in pipeline order.
-pub const TIMING_STAGES: [&str; 9] = [
-    "read", "dehaze", "complete", "localise", "agp", "network", "voting", "fit", "total",
+pub const TIMING_STAGES: [&str; 10] = [
+    "read", "dehaze", "complete", "localise", "agp", "network", "voting", "fit", "refine", "total",
 ];
+
+/// The refinement's milliseconds per frame of an `infer --refine` run, which its sidecar
+/// records apart from `timing_ms` (as `refine.ms_per_object` over the `accepted` + `kept`
+/// estimates it refined): ms per object × refined objects / frames.
+fn refine_ms_per_frame(s: &EvalSummary) -> Option<f64> {
+    let m = s.metadata.as_ref()?;
+    let r = m.get("refine")?.as_object()?;
+    let n = |k: &str| r.get(k).and_then(Value::as_f64);
+    let frames = m
+        .get("frames")
+        .and_then(Value::as_f64)
+        .filter(|&f| f > 0.0)?;
+    Some(n("ms_per_object")? * (n("accepted")? + n("kept")?) / frames)
+}
 
 /// Which paper table to build.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -374,12 +388,20 @@ fn ablation(summaries: &[EvalSummary]) -> Table {
         .map(|(s, label)| {
             let mut row: Vec<Cell> = vec![label.into()];
             for f in &flags {
-                let on = meta_obj(s, "variant")
-                    .and_then(|m| m.get(f))
-                    .and_then(Value::as_bool);
+                // a flag is ✓ or –; a setting (the depth completion's method, the share
+                // of points distilled) shows its value
+                let v = meta_obj(s, "variant").and_then(|m| m.get(f));
+                let (text, csv) = match v {
+                    Some(Value::Bool(b)) => {
+                        (if *b { CHECK } else { MISSING }.to_string(), b.to_string())
+                    }
+                    Some(Value::String(x)) => (x.clone(), x.clone()),
+                    Some(Value::Number(x)) => (x.to_string(), x.to_string()),
+                    _ => (MISSING.to_string(), String::new()),
+                };
                 row.push(Cell {
-                    text: if on == Some(true) { CHECK } else { MISSING }.to_string(),
-                    csv: Some(on.map_or(String::new(), |b| b.to_string())),
+                    text,
+                    csv: Some(csv),
                 });
             }
             row.push(pct(s.mean_accuracy));
@@ -395,15 +417,37 @@ fn ablation(summaries: &[EvalSummary]) -> Table {
 
 fn timing(summaries: &[EvalSummary]) -> Table {
     // pipeline order, then any other stage, `total` last; no column that is 0 everywhere
+    // (and the refinement, recorded apart by `infer --refine`, in its place and in the total)
     let mut stages = object_keys(summaries, "timing_ms", &TIMING_STAGES);
+    if summaries.iter().any(|s| refine_ms_per_frame(s).is_some())
+        && !stages.iter().any(|s| s == "refine")
+    {
+        stages.push("refine".into());
+    }
+    stages.sort_by_key(|s| {
+        TIMING_STAGES
+            .iter()
+            .position(|t| t == s)
+            .unwrap_or(TIMING_STAGES.len() - 1)
+    });
     if let Some(i) = stages.iter().position(|s| s == "total") {
         let t = stages.remove(i);
         stages.push(t);
     }
     let value = |s: &EvalSummary, st: &str| {
-        meta_obj(s, "timing_ms")
-            .and_then(|m| m.get(st))
-            .and_then(Value::as_f64)
+        let recorded = |k: &str| {
+            meta_obj(s, "timing_ms")
+                .and_then(|m| m.get(k))
+                .and_then(Value::as_f64)
+        };
+        let refine = recorded("refine").or_else(|| refine_ms_per_frame(s));
+        match st {
+            "refine" => refine,
+            "total" if recorded("refine").is_none() => {
+                recorded("total").map(|t| t + refine.unwrap_or(0.0))
+            }
+            _ => recorded(st),
+        }
     };
     // a column that shows 0.0 everywhere says nothing
     stages.retain(|st| {
@@ -677,6 +721,75 @@ mod tests {
         );
         let csv = t.render(TableFormat::Csv);
         assert!(csv.contains("no dehaze,false,true,25.0"), "{csv}");
+    }
+
+    #[test]
+    fn timing_counts_the_refinement_infer_records_apart() {
+        // 30 estimates refined (24 + 6 kept) at 8 ms each over 10 frames: 24 ms a frame,
+        // in its own column and in the total (20 + 24)
+        let plain = summary("RA6D", "aerosol", &[("cat", 0.5)], true);
+        let mut refined = summary("RA6D+refine", "aerosol", &[("cat", 0.5)], true);
+        let m = refined.metadata.as_mut().unwrap();
+        m.insert("frames".into(), 10.into());
+        m.insert(
+            "refine".into(),
+            serde_json::json!({"accepted": 24, "kept": 6, "ms_per_object": 8.0}),
+        );
+        let t = build(TableKind::Timing, &[plain, refined]);
+        assert_eq!(
+            t.header,
+            vec!["method", "network_ms", "refine_ms", "total_ms"]
+        );
+        let csv = t.render(TableFormat::Csv);
+        assert!(
+            csv.contains("RA6D,12.2,–,20.0") || csv.contains("RA6D,12.2,,20.0"),
+            "{csv}"
+        );
+        assert!(csv.contains("RA6D+refine,12.2,24.0,44.0"), "{csv}");
+    }
+
+    #[test]
+    fn ablation_shows_a_setting_by_its_value() {
+        // the Son et al. row's completion method and a student's distilled share are
+        // settings, not flags: shown as they are, and – where absent or null
+        let mut son = summary("son", "aerosol", &[("cat", 0.5)], true);
+        let mut all = summary("all points", "aerosol", &[("cat", 0.25)], true);
+        let set = |s: &mut EvalSummary, k: &str, v: serde_json::Value| {
+            let m = s.metadata.as_mut().unwrap();
+            m["variant"].as_object_mut().unwrap().insert(k.into(), v);
+        };
+        set(&mut son, "depth_completion", "ipbasic".into());
+        set(&mut son, "distill_top", serde_json::Value::Null);
+        set(&mut all, "depth_completion", serde_json::Value::Null);
+        set(&mut all, "distill_top", 1.0.into());
+        let t = build(TableKind::Ablation, &[son, all]);
+        assert_eq!(
+            t.header,
+            vec![
+                "method",
+                "dehaze",
+                "distill",
+                "depth_completion",
+                "distill_top",
+                "mean"
+            ]
+        );
+        let md = t.render(TableFormat::Markdown);
+        assert!(
+            md.contains(
+                "| son        |   ✓    |    ✓    |     ipbasic      |      –      | 50.0 |"
+            ),
+            "{md}"
+        );
+        assert!(
+            md.contains(
+                "| all points |   ✓    |    ✓    |        –         |     1.0     | 25.0 |"
+            ),
+            "{md}"
+        );
+        let csv = t.render(TableFormat::Csv);
+        assert!(csv.contains("son,true,true,ipbasic,,50.0"), "{csv}");
+        assert!(csv.contains("all points,true,true,,1.0,25.0"), "{csv}");
     }
 
     #[test]

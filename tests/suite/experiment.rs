@@ -217,3 +217,62 @@ fn a_bad_plan_is_refused_with_its_file_and_field() {
     o.expect_code(2);
     assert!(o.stderr.contains("missing.toml"), "{}", o.stderr);
 }
+
+/// The study's committed tables (`docs/results/tables/`) are what `ra6d table` makes of
+/// its committed eval JSON (`docs/results/eval/`), byte for byte: every `table` step of
+/// `docs/plans/paper-cpu.toml` runs again with each `{eval-ID}/FILE` replaced by the
+/// file step `eval-ID` published, and its stdout must equal the table the step published.
+#[test]
+fn the_committed_study_tables_are_what_table_makes_of_the_committed_eval_json() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let plan_path = root.join("docs/plans/paper-cpu.toml");
+    let plan: toml::Value = toml::from_str(&std::fs::read_to_string(&plan_path).unwrap())
+        .unwrap_or_else(|e| panic!("{}: {e}", plan_path.display()));
+    let results = root.join("docs/results");
+    let steps = plan["step"].as_array().expect("[[step]]");
+    // the committed file a step published from its output `file`
+    let published = |id: &str, file: &str| -> std::path::PathBuf {
+        let st = steps
+            .iter()
+            .find(|st| st["id"].as_str() == Some(id))
+            .unwrap_or_else(|| panic!("no step {id}"));
+        let dest = st["publish"]
+            .as_table()
+            .and_then(|t| t.iter().find(|(_, src)| src.as_str() == Some(file)))
+            .map(|(dest, _)| dest.clone())
+            .unwrap_or_else(|| panic!("step {id} publishes no {file}"));
+        results.join(dest)
+    };
+    let mut checked = 0;
+    for st in steps {
+        let run = st["run"].as_str().unwrap_or_default();
+        if !run.starts_with("table ") {
+            continue;
+        }
+        let args: Vec<String> = run
+            .split_whitespace()
+            .map(
+                |a| match a.strip_prefix('{').and_then(|x| x.split_once("}/")) {
+                    Some((id, file)) => published(id, file).display().to_string(),
+                    None => a.to_string(),
+                },
+            )
+            .collect();
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let out = ra6d(&args);
+        out.expect_code(0);
+        let id = st["id"].as_str().unwrap();
+        let table = published(id, st["stdout"].as_str().expect("a table step's stdout"));
+        let committed =
+            std::fs::read_to_string(&table).unwrap_or_else(|e| panic!("{}: {e}", table.display()));
+        assert!(
+            out.stdout == committed,
+            "{}: `ra6d {}` now prints\n{}",
+            table.display(),
+            args.join(" "),
+            out.stdout
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, 8, "tables 1–3 and BOP's, markdown and LaTeX");
+}
