@@ -741,10 +741,7 @@ mod tests {
             vec!["method", "network_ms", "refine_ms", "total_ms"]
         );
         let csv = t.render(TableFormat::Csv);
-        assert!(
-            csv.contains("RA6D,12.2,–,20.0") || csv.contains("RA6D,12.2,,20.0"),
-            "{csv}"
-        );
+        assert!(csv.contains("RA6D,12.2,,20.0"), "{csv}");
         assert!(csv.contains("RA6D+refine,12.2,24.0,44.0"), "{csv}");
     }
 
