@@ -422,14 +422,9 @@ fn timing(summaries: &[EvalSummary]) -> Table {
     if summaries.iter().any(|s| refine_ms_per_frame(s).is_some())
         && !stages.iter().any(|s| s == "refine")
     {
-        stages.push("refine".into());
+        let at = stages.iter().position(|s| s == "total");
+        stages.insert(at.unwrap_or(stages.len()), "refine".into());
     }
-    stages.sort_by_key(|s| {
-        TIMING_STAGES
-            .iter()
-            .position(|t| t == s)
-            .unwrap_or(TIMING_STAGES.len() - 1)
-    });
     if let Some(i) = stages.iter().position(|s| s == "total") {
         let t = stages.remove(i);
         stages.push(t);
