@@ -102,6 +102,7 @@ pub struct Args {
     #[arg(long, value_name = "SCALE,SHIFT")]
     crop_jitter: Option<String>,
     /// Points per cloud instead of the preset's N (a multiple of 256; not for students).
+    /// With --resume: the run goes on with this N (default: the checkpoint's).
     #[arg(long)]
     points: Option<usize>,
     /// Use at most this many frames (evenly spaced; 0: all).
@@ -224,6 +225,12 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         }
         net.points = n;
         net.check().map_err(ra6d::error::FieldError::as_setting)?;
+    }
+    // a resumed run goes on with the checkpoint's N unless --points gives another
+    if args.points.is_none() && args.resume && args.out.join("config.json").exists() {
+        if let Ok(prev) = ra6d::nn::model::read_info(&args.out) {
+            net.points = prev.net.points;
+        }
     }
     if let Some(j) = &args.crop_jitter {
         let v: Vec<f64> = j

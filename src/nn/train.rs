@@ -578,6 +578,9 @@ fn start_network(
         // the preset's is now 0.1
         let mut want = info.net.clone();
         want.head_scale = prev.net.head_scale;
+        // N is how many points are drawn, not a weight's shape: a run may go on with
+        // another (the step's cost grows with it)
+        want.points = prev.net.points;
         if prev.net != want
             || prev.objects != info.objects
             || prev.in_dim != info.in_dim
@@ -589,7 +592,16 @@ fn start_network(
                 "--resume: the checkpoint is of another network, role or object set",
             ));
         }
-        info.net = prev.net.clone();
+        if prev.net.points != info.net.points {
+            log(&format!(
+                "resuming with N = {} points per cloud (the checkpoint was trained with {})",
+                info.net.points, prev.net.points
+            ));
+        }
+        info.net = PoseNetConfig {
+            points: info.net.points,
+            ..prev.net.clone()
+        };
         info.epochs_done = prev.epochs_done;
         info.history = prev.history;
         info.precise_bn = prev.precise_bn;

@@ -42,13 +42,14 @@ fn train_tiny(data: &Path, out: &Path, extra: &[&str]) -> crate::util::Out {
         "train",
         "--dataset",
         s(data),
-        "--preset",
-        "tiny",
         "--batch",
         "2",
         "--out",
         s(out),
     ];
+    if !extra.contains(&"--preset") {
+        a.extend_from_slice(&["--preset", "tiny"]);
+    }
     if !extra.contains(&"--epochs") {
         a.extend_from_slice(&["--epochs", "2"]);
     }
@@ -844,6 +845,55 @@ fn composites_keep_the_pose_and_annotate_every_target() {
     .expect_code(2);
 }
 
+/// N is a sampling setting, not a weight's shape: a run resumed with another `--points`
+/// goes on from the checkpoint's weights with the new N (and says so), and the model it
+/// ends with records that N; resumed without `--points` it keeps the checkpoint's.
+#[test]
+fn resume_may_change_the_points_per_cloud() {
+    let d = data_copy();
+    let out = d.path().join("m/n");
+    let train = |epochs: &str, points: Option<&str>, resume: bool| {
+        let mut a = vec![
+            "--preset",
+            "tiny-crop",
+            "--role",
+            "teacher",
+            "--epochs",
+            epochs,
+        ];
+        if let Some(n) = points {
+            a.extend(["--points", n]);
+        }
+        if resume {
+            a.push("--resume");
+        }
+        train_tiny(d.path(), &out, &a)
+    };
+    train("1", Some("256"), false).expect_code(0);
+    let o = train("2", Some("512"), true);
+    o.expect_code(0);
+    assert!(
+        o.stderr.contains(
+            "resuming with N = 512 points per cloud (the checkpoint was trained with 256)"
+        ),
+        "{}",
+        o.stderr
+    );
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["net"]["points"], 512);
+    assert_eq!(cfg["epochs_done"], 2);
+    assert_eq!(cfg["history"].as_array().unwrap().len(), 2);
+    // without --points a resumed run keeps the checkpoint's N (not the preset's)
+    let o = train("3", None, true);
+    o.expect_code(0);
+    assert!(!o.stderr.contains("resuming with N ="), "{}", o.stderr);
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["net"]["points"], 512);
+    assert_eq!(cfg["epochs_done"], 3);
+}
+
 /// A checkpoint whose head scale is not the preset's (made before `head_scale`, when it
 /// was 1) resumes with its own scale; any other difference is still refused.
 #[test]
@@ -852,24 +902,17 @@ fn resume_keeps_the_checkpoints_head_scale() {
     let out = d.path().join("m/resumed");
     let train = |epochs: &str, resume: bool| {
         let mut a = vec![
-            "train",
-            "--dataset",
-            s(d.path()),
             "--preset",
             "tiny-crop",
-            "--batch",
-            "2",
             "--role",
             "teacher",
             "--epochs",
             epochs,
-            "--out",
-            s(&out),
         ];
         if resume {
             a.push("--resume");
         }
-        ra6d(&a)
+        train_tiny(d.path(), &out, &a)
     };
     train("1", false).expect_code(0);
     let cfg_path = out.join("config.json");
