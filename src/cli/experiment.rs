@@ -94,6 +94,8 @@ fn command_line(argv: &[String]) -> String {
 
 /// `1h02m`, `4m05s`, `12.3s`.
 pub fn duration(s: f64) -> String {
+    // an empty sum of f64 is −0.0, which would print as "-0.0s"
+    let s = s + 0.0;
     if s < 60.0 {
         format!("{s:.1}s")
     } else if s < 3600.0 {
@@ -562,4 +564,18 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         duration(t_plan.elapsed().as_secs_f64())
     ));
     Ok(Status::Ok)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::duration;
+
+    #[test]
+    fn durations_read_as_people_write_them() {
+        assert_eq!(duration(12.34), "12.3s");
+        assert_eq!(duration(245.0), "4m05s");
+        assert_eq!(duration(3720.0), "1h02m");
+        // what is left of a finished plan: an empty sum, −0.0 in f64
+        assert_eq!(duration(std::iter::empty::<f64>().sum()), "0.0s");
+    }
 }
