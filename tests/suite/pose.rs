@@ -845,6 +845,29 @@ fn composites_keep_the_pose_and_annotate_every_target() {
     .expect_code(2);
 }
 
+/// [`train_tiny`] of a `tiny-crop` teacher for `epochs`, resumed or not.
+fn train_crop_teacher(
+    data: &Path,
+    out: &Path,
+    epochs: &str,
+    resume: bool,
+    extra: &[&str],
+) -> crate::util::Out {
+    let mut a = vec![
+        "--preset",
+        "tiny-crop",
+        "--role",
+        "teacher",
+        "--epochs",
+        epochs,
+    ];
+    if resume {
+        a.push("--resume");
+    }
+    a.extend_from_slice(extra);
+    train_tiny(data, out, &a)
+}
+
 /// N is a sampling setting, not a weight's shape: a run resumed with another `--points`
 /// goes on from the checkpoint's weights with the new N (and says so), and the model it
 /// ends with records that N; resumed without `--points` it keeps the checkpoint's.
@@ -853,21 +876,11 @@ fn resume_may_change_the_points_per_cloud() {
     let d = data_copy();
     let out = d.path().join("m/n");
     let train = |epochs: &str, points: Option<&str>, resume: bool| {
-        let mut a = vec![
-            "--preset",
-            "tiny-crop",
-            "--role",
-            "teacher",
-            "--epochs",
-            epochs,
-        ];
+        let mut a = Vec::new();
         if let Some(n) = points {
             a.extend(["--points", n]);
         }
-        if resume {
-            a.push("--resume");
-        }
-        train_tiny(d.path(), &out, &a)
+        train_crop_teacher(d.path(), &out, epochs, resume, &a)
     };
     train("1", Some("256"), false).expect_code(0);
     let o = train("2", Some("512"), true);
@@ -900,20 +913,8 @@ fn resume_may_change_the_points_per_cloud() {
 fn resume_keeps_the_checkpoints_head_scale() {
     let d = data_copy();
     let out = d.path().join("m/resumed");
-    let train = |epochs: &str, resume: bool| {
-        let mut a = vec![
-            "--preset",
-            "tiny-crop",
-            "--role",
-            "teacher",
-            "--epochs",
-            epochs,
-        ];
-        if resume {
-            a.push("--resume");
-        }
-        train_tiny(d.path(), &out, &a)
-    };
+    let train =
+        |epochs: &str, resume: bool| train_crop_teacher(d.path(), &out, epochs, resume, &[]);
     train("1", false).expect_code(0);
     let cfg_path = out.join("config.json");
     let mut cfg: serde_json::Value =
