@@ -84,7 +84,9 @@ pub struct Args {
     /// keypoints and Kabsch), `coords` (the rotation from a robust Kabsch of the
     /// coordinate head's dense model-frame correspondences, the translation that then fits
     /// the voted centre and keypoints; models with a coordinate head), or `auto`: coords
-    /// where the model has the head (the better fit, docs/results.md), else keypoints.
+    /// where the model has the head (the better fit, docs/results.md), else keypoints;
+    /// `fragments`: coords, each point's model position kept within the cell of the
+    /// surface fragment its fragment head picks (models with one; `auto` uses it there).
     #[arg(long, value_enum, default_value = "auto")]
     fit: Fit,
     /// Whose frames to run on: default the model's (students aerosol, teachers clean).
@@ -114,6 +116,7 @@ enum Fit {
     Auto,
     Keypoints,
     Coords,
+    Fragments,
 }
 
 fn model_name(dir: &Path) -> String {
@@ -155,6 +158,17 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     }
     if args.fit == Fit::Auto && pred.info.net.coord_head {
         pred.fit_coords = true;
+        pred.fit_fragments = pred.info.net.fragments > 0;
+    }
+    if args.fit == Fit::Fragments {
+        if pred.info.net.fragments == 0 {
+            anyhow::bail!(
+                "--fit fragments: {} has no fragment head (net.fragments)",
+                args.model.join("config.json").display()
+            );
+        }
+        pred.fit_coords = true;
+        pred.fit_fragments = true;
     }
     if args.fit == Fit::Coords {
         if !pred.info.net.coord_head {
@@ -338,7 +352,11 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let extra = serde_json::json!({
         "model": args.model.display().to_string(),
         "model_config": pred.info.net,
-        "fit": if pred.fit_coords { "coords" } else { "keypoints" },
+        "fit": match (pred.fit_coords, pred.fit_fragments) {
+            (true, true) => "fragments",
+            (true, false) => "coords",
+            _ => "keypoints",
+        },
         "candidates": args.candidates,
         "objects": pred.info.objects,
         "dehaze": pred.info.dehaze,

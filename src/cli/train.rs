@@ -105,6 +105,22 @@ pub struct Args {
     /// With --resume: the run goes on with this N (default: the checkpoint's).
     #[arg(long)]
     points: Option<usize>,
+    /// The network image's scale of the frame instead of the preset's, in (0, 1] (a crop
+    /// preset resamples each crop's RGB from it: 1 is full resolution; not for
+    /// students). With --resume: the run goes on with this scale (default: the
+    /// checkpoint's).
+    #[arg(long, value_name = "SCALE")]
+    image_scale: Option<f64>,
+    /// Surface fragments per object for a fragment head (EPOS's classification of the
+    /// model surface, for crop presets; a preset without the coordinate head gets one;
+    /// not for students). With --resume: default the checkpoint's.
+    #[arg(long, value_name = "N")]
+    fragments: Option<usize>,
+    /// Teachers: start from this model's weights instead of fresh ones (a new run,
+    /// Adam afresh). It may differ in image scale, points and crop, and lack the
+    /// coordinate or fragment head (which then start afresh).
+    #[arg(long, value_name = "MODEL_DIR", conflicts_with_all = ["resume", "teacher"])]
+    init: Option<PathBuf>,
     /// Use at most this many frames (evenly spaced; 0: all).
     #[arg(long, default_value_t = 0, value_parser = super::range::at_least(0))]
     max_frames: usize,
@@ -226,10 +242,37 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         net.points = n;
         net.check().map_err(ra6d::error::FieldError::as_setting)?;
     }
-    // a resumed run goes on with the checkpoint's N unless --points gives another
-    if args.points.is_none() && args.resume && args.out.join("config.json").exists() {
+    if let Some(s) = args.image_scale {
+        if args.teacher.is_some() {
+            anyhow::bail!("--image-scale: a student takes its teacher's image scale");
+        }
+        net.image_scale = s;
+        net.check().map_err(ra6d::error::FieldError::as_setting)?;
+    }
+    if let Some(f) = args.fragments {
+        if args.teacher.is_some() {
+            anyhow::bail!("--fragments: a student takes its teacher's heads");
+        }
+        net.fragments = f;
+        // fragments refine the coordinate head's correspondences: a preset without
+        // that head gets it
+        net.coord_head |= f > 0;
+        net.check().map_err(ra6d::error::FieldError::as_setting)?;
+    }
+    // a resumed run goes on with the checkpoint's N, image scale and fragments unless
+    // --points, --image-scale or --fragments gives another
+    if args.resume && args.out.join("config.json").exists() {
         if let Ok(prev) = ra6d::nn::model::read_info(&args.out) {
-            net.points = prev.net.points;
+            if args.fragments.is_none() {
+                net.fragments = prev.net.fragments;
+                net.coord_head |= prev.net.fragments > 0;
+            }
+            if args.points.is_none() {
+                net.points = prev.net.points;
+            }
+            if args.image_scale.is_none() {
+                net.image_scale = prev.net.image_scale;
+            }
         }
     }
     if let Some(j) = &args.crop_jitter {
@@ -272,6 +315,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         teacher: args.teacher.clone(),
         dehaze,
         resume: args.resume,
+        init: args.init.clone(),
         dehaze_cache: args.dehaze_cache.clone(),
         max_frames: args.max_frames,
         out: args.out.clone(),

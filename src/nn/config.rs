@@ -72,10 +72,22 @@ pub struct PoseNetConfig {
     /// losses by 15–20 % (docs/results.md). 1 in models made before it.
     #[serde(default = "unit_scale")]
     pub head_scale: f64,
+    /// Surface fragments per object (EPOS's): with the coordinate head, a per-point
+    /// classification of which of the object's `fragments` surface regions (the cells of
+    /// as many farthest-point samples of its mesh) the point lies on. A classification
+    /// picks one of two views that look alike where a regression averages them; the fit
+    /// takes each point's model position from its fragment. 0: none (models made
+    /// before it).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub fragments: usize,
 }
 
 fn unit_scale() -> f64 {
     1.0
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// The second stage's crop: side = `scale` × the object's projected diameter around its
@@ -140,6 +152,7 @@ impl PoseNetConfig {
             coord_head: false,
             dense: false,
             head_scale: 1.0,
+            fragments: 0,
         }
     }
 
@@ -202,6 +215,7 @@ impl PoseNetConfig {
             coord_head: false,
             dense: false,
             head_scale: 1.0,
+            fragments: 0,
         }
     }
 
@@ -227,6 +241,7 @@ impl PoseNetConfig {
             coord_head: false,
             dense: false,
             head_scale: 1.0,
+            fragments: 0,
         }
     }
 
@@ -295,6 +310,18 @@ impl PoseNetConfig {
         }
         if self.keypoints == 0 {
             return Err(FieldError::new("keypoints", "expected at least 1"));
+        }
+        if self.fragments > 0 && !self.coord_head {
+            return Err(FieldError::new(
+                "fragments",
+                "surface fragments need the coordinate head (coord_head)",
+            ));
+        }
+        if self.fragments > 1024 {
+            return Err(FieldError::new(
+                "fragments",
+                format!("expected at most 1024, got {}", self.fragments),
+            ));
         }
         let all = self
             .point_widths

@@ -36,6 +36,10 @@ pub struct ObjectSet {
     /// Diameter of each object (m), from `models_info.json` (twice the farthest keypoint
     /// from the centre where the dataset has none).
     pub diameters: Vec<f64>,
+    /// Surface-fragment centres of each object (m, model frame): farthest-point samples
+    /// of its mesh's vertices ([`ObjectSet::with_fragments`]); empty for a network
+    /// without the fragment head.
+    pub fragments: Vec<Vec<[f64; 3]>>,
 }
 
 impl ObjectSet {
@@ -95,7 +99,60 @@ impl ObjectSet {
             keypoints,
             centres,
             diameters,
+            fragments: Vec::new(),
         })
+    }
+
+    /// The same set with `n` surface-fragment centres per object: farthest-point samples
+    /// of `models/obj_XXXXXX.ply`'s vertices (deterministic, so training and inference
+    /// on the same meshes get the same fragments). `n` = 0 leaves the set as it is.
+    pub fn with_fragments(mut self, ds: &crate::dataset::Dataset, n: usize) -> crate::Result<Self> {
+        if n == 0 {
+            return Ok(self);
+        }
+        self.fragments = Vec::with_capacity(self.ids.len());
+        for &id in &self.ids {
+            let path = ds.mesh_path(id);
+            let mesh = crate::io::mesh::load_mesh(&path)?;
+            let c: Vec<[f64; 3]> = mesh
+                .farthest_point_keypoints(n)
+                .iter()
+                .map(|p| [p.x / 1000.0, p.y / 1000.0, p.z / 1000.0])
+                .collect();
+            if c.len() < n {
+                return Err(crate::Error::invalid(
+                    &path,
+                    "element vertex",
+                    format!(
+                        "{} vertices: fewer than the network's {n} surface fragments",
+                        mesh.vertices.len()
+                    ),
+                ));
+            }
+            self.fragments.push(c);
+        }
+        Ok(self)
+    }
+
+    /// The fragment of class `cls` (1-based) nearest to the model-frame position `m`
+    /// (m); 0 when the set has no fragments.
+    pub fn fragment_of(&self, cls: usize, m: [f64; 3]) -> usize {
+        let Some(c) = self.fragments.get(cls - 1) else {
+            return 0;
+        };
+        let d2 =
+            |q: &[f64; 3]| (q[0] - m[0]).powi(2) + (q[1] - m[1]).powi(2) + (q[2] - m[2]).powi(2);
+        c.iter()
+            .enumerate()
+            .fold((0, f64::INFINITY), |a, (i, q)| {
+                let d = d2(q);
+                if d < a.1 {
+                    (i, d)
+                } else {
+                    a
+                }
+            })
+            .0
     }
 
     /// The 3-D centre (m, camera frame) of class `cls` (1-based) at `pose` (t in mm).

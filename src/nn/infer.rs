@@ -120,6 +120,10 @@ pub struct Predictor {
     /// Fit the second stage's poses to the coordinate head's dense model-frame
     /// correspondences instead of the voted keypoints (models with `coord_head`).
     pub fit_coords: bool,
+    /// With `fit_coords` and a fragment head: each point's model position is its
+    /// coordinate prediction kept within the cell of its most likely surface fragment
+    /// ([`snap_to_fragments`]).
+    pub fit_fragments: bool,
     /// Whose frames to read: `None`, the model's own (students aerosol, teachers clean).
     /// A plain BOP dataset has one set of frames, read whatever this says.
     pub condition: Option<crate::dataset::Condition>,
@@ -199,6 +203,7 @@ impl Predictor {
             oracle_centres: false,
             candidates: 1,
             fit_coords: false,
+            fit_fragments: false,
             condition: None,
         })
         .map(|mut p| {
@@ -521,10 +526,25 @@ impl Predictor {
         let seg = to_vec(out.seg);
         let kp = to_vec(out.kp);
         let ctr = to_vec(out.ctr);
-        let coord = out.coord.filter(|_| self.fit_coords).map(to_vec);
+        let mut coord = out.coord.filter(|_| self.fit_coords).map(to_vec);
+        let frag = out
+            .frag
+            .filter(|_| self.fit_coords && self.fit_fragments)
+            .map(to_vec);
         t.network_ms += tn.elapsed().as_secs_f64() * 1e3;
         let classes = self.objects.ids.len() + 1;
         let n = cfg.points;
+        if let (Some(co), Some(fr)) = (coord.as_mut(), &frag) {
+            let nf = cfg.fragments;
+            for (b, (cls, _, _)) in samples.iter().enumerate() {
+                snap_to_fragments(
+                    &mut co[b * n * 3..(b + 1) * n * 3],
+                    &fr[b * n * nf..(b + 1) * n * nf],
+                    &self.objects,
+                    *cls,
+                );
+            }
+        }
         let n_kp = self.objects.keypoints.first().map_or(0, Vec::len);
         let mut dets = Vec::new();
         for (b, (cls, loc_score, s)) in samples.iter().enumerate() {
@@ -917,6 +937,57 @@ pub fn vote(
         t_fit += tf.elapsed().as_secs_f64() * 1e3;
     }
     (dets, t_vote, t_fit)
+}
+
+/// Keeps each point's coordinate prediction (`coord`, `[n·3]`, m) within the cell of its
+/// most likely surface fragment of class `cls` (`frag`: `[n·F]` logits): the model
+/// position becomes the fragment's centre plus the prediction's offset from it, cut to
+/// half the fragments' median spacing. Where the coordinate head averages two views that
+/// look alike, the classification has picked one.
+pub fn snap_to_fragments(coord: &mut [f32], frag: &[f32], objects: &ObjectSet, cls: usize) {
+    let Some(centres) = objects.fragments.get(cls - 1) else {
+        return;
+    };
+    let nf = centres.len();
+    if nf == 0 || frag.len() != coord.len() / 3 * nf {
+        return;
+    }
+    let radius = 0.5 * fragment_spacing(centres);
+    for (i, logits) in frag.chunks(nf).enumerate() {
+        let f = argmax_rows(logits, nf)[0];
+        let c = centres[f];
+        let q = &mut coord[i * 3..i * 3 + 3];
+        let d = [0, 1, 2].map(|k| f64::from(q[k]) - c[k]);
+        let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let s = if len > radius { radius / len } else { 1.0 };
+        for k in 0..3 {
+            q[k] = (c[k] + d[k] * s) as f32;
+        }
+    }
+}
+
+/// The median distance from each fragment centre to its nearest other one (m).
+fn fragment_spacing(centres: &[[f64; 3]]) -> f64 {
+    let mut nn: Vec<f64> = centres
+        .iter()
+        .enumerate()
+        .map(|(i, a)| {
+            centres
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .map(|(_, b)| {
+                    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+                })
+                .fold(f64::INFINITY, f64::min)
+        })
+        .filter(|d| d.is_finite())
+        .collect();
+    if nn.is_empty() {
+        return 0.0;
+    }
+    nn.sort_by(f64::total_cmp);
+    nn[nn.len() / 2]
 }
 
 fn to_vec<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {

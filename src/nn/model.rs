@@ -209,9 +209,17 @@ pub fn read_info(dir: &Path) -> Result<ModelInfo> {
 
 /// Loads a model directory's network on `dev`. Mismatched or missing tensors are errors.
 pub fn load(dir: &Path, dev: &Device) -> Result<(ModelInfo, PoseNet)> {
-    use burn::store::{ModuleSnapshot, SafetensorsStore};
     let info = read_info(dir)?;
-    let mut net = PoseNet::new(&info.net, info.in_dim, info.classes(), dev);
+    let net = PoseNet::new(&info.net, info.in_dim, info.classes(), dev);
+    let net = load_weights(dir, net, &[])?;
+    Ok((info, net))
+}
+
+/// Loads `dir`'s `model.safetensors` into `net`. Mismatched tensors are errors, and so are
+/// missing ones except under the top-level fields named in `fresh` (heads the file's
+/// network does not have: they keep their initial weights).
+pub fn load_weights(dir: &Path, mut net: PoseNet, fresh: &[&str]) -> Result<PoseNet> {
+    use burn::store::{ModuleSnapshot, SafetensorsStore};
     let weights = dir.join("model.safetensors");
     if !weights.exists() {
         return Err(Error::io(
@@ -220,7 +228,8 @@ pub fn load(dir: &Path, dev: &Device) -> Result<(ModelInfo, PoseNet)> {
         ));
     }
     let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        net.load_from(&mut SafetensorsStore::from_file(&weights))
+        // missing tensors are checked below (`fresh` may name some)
+        net.load_from(&mut SafetensorsStore::from_file(&weights).allow_partial(true))
     }))
     .map_err(|_| Error::invalid(&weights, "weights", "could not be read"))?
     .map_err(|e| {
@@ -239,9 +248,15 @@ pub fn load(dir: &Path, dev: &Device) -> Result<(ModelInfo, PoseNet)> {
             format!("do not match config.json's network: {m}"),
         )
     })?;
-    if !res.missing.is_empty() || !res.errors.is_empty() {
+    let missing: Vec<&String> = res
+        .missing
+        .iter()
+        .map(|(m, _)| m)
+        .filter(|m| !fresh.iter().any(|f| m.split('.').next() == Some(f)))
+        .collect();
+    if !missing.is_empty() || !res.errors.is_empty() {
         let mut what: Vec<String> = res.errors.iter().map(|e| e.to_string()).collect();
-        what.extend(res.missing.iter().map(|m| format!("missing {m:?}")));
+        what.extend(missing.iter().map(|m| format!("missing {m:?}")));
         what.truncate(3);
         return Err(Error::invalid(
             &weights,
@@ -249,7 +264,7 @@ pub fn load(dir: &Path, dev: &Device) -> Result<(ModelInfo, PoseNet)> {
             format!("do not match config.json's network: {}", what.join("; ")),
         ));
     }
-    Ok((info, net))
+    Ok(net)
 }
 
 /// Writes the network (from its inference copy), `config.json` and `train_log.csv`
@@ -274,5 +289,5 @@ pub fn save(dir: &Path, info: &ModelInfo, net: &PoseNet) -> Result<()> {
 
 /// The model's objects with their keypoints, from the dataset's `keypoints.json`.
 pub fn objects(info: &ModelInfo, ds: &crate::dataset::Dataset) -> Result<ObjectSet> {
-    ObjectSet::load(ds, &info.objects, info.net.keypoints)
+    ObjectSet::load(ds, &info.objects, info.net.keypoints)?.with_fragments(ds, info.net.fragments)
 }

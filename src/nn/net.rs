@@ -394,6 +394,8 @@ pub struct NetOutput {
     pub pixels: Option<(Tensor<2>, Tensor<2>)>,
     /// Model-frame position of every point (`coord_head`): `[B·N, 3]` (metres).
     pub coord: Option<Tensor<2>>,
+    /// Surface-fragment logits of every point (`fragments`): `[B·N, fragments]`.
+    pub frag: Option<Tensor<2>>,
 }
 
 /// The pose network.
@@ -414,6 +416,7 @@ pub struct PoseNet {
     pix_seg: Option<PixHead>,
     pix_ctr: Option<PixHead>,
     coord: Option<Head>,
+    frag: Option<Head>,
     knn: usize,
     offset_skip: bool,
     head_scale: f64,
@@ -505,6 +508,8 @@ impl PoseNet {
             coord: cfg
                 .coord_head
                 .then(|| Head::new(head_in, cfg.head_width, 3, dev)),
+            frag: (cfg.fragments > 0)
+                .then(|| Head::new(head_in, cfg.head_width, cfg.fragments, dev)),
             knn: cfg.knn,
             offset_skip: cfg.offset_skip,
             head_scale: cfg.head_scale,
@@ -634,6 +639,7 @@ impl PoseNet {
         }
         NetOutput {
             coord: self.coord.as_ref().map(|h| h.forward(emb.clone()) * sc),
+            frag: self.frag.as_ref().map(|h| h.forward(emb.clone())),
             seg: self.seg.forward(emb),
             kp,
             ctr,

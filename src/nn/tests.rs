@@ -65,6 +65,7 @@ fn objects() -> ObjectSet {
             .collect()],
         centres: vec![[0.0, 0.0, 0.0]],
         diameters: vec![0.1],
+        fragments: Vec::new(),
     }
 }
 
@@ -599,6 +600,7 @@ fn ground_truth_labels_and_noisy_offsets_vote_to_99_percent() {
             keypoints: vec![kps.iter().map(m).collect()],
             centres: vec![m(&c)],
             diameters: vec![a.mesh.diameter() / 1000.0],
+            fragments: Vec::new(),
         };
         let points = crate::metrics::ModelPoints::new(a.mesh.vertices.clone());
         let metric = if a.symmetric {
@@ -856,4 +858,63 @@ fn head_scale_multiplies_the_offset_heads_and_defaults_to_one() {
     let back: PoseNetConfig = serde_json::from_value(old).unwrap();
     assert_eq!(back.head_scale, 1.0);
     assert_eq!(PoseNetConfig::cpu().head_scale, 0.1);
+}
+
+/// Fragment labels, the fragment loss and the snapping of coordinates, against values
+/// computed by hand on two fragments 0.1 m apart.
+#[test]
+fn fragment_labels_loss_and_snapping_match_hand_computed_values() {
+    use super::infer::snap_to_fragments;
+    use super::train::fragment_loss;
+    let mut objs = objects();
+    objs.fragments = vec![vec![[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]]];
+    assert_eq!(objs.fragment_of(1, [0.02, 0.01, 0.0]), 0);
+    assert_eq!(objs.fragment_of(1, [0.07, 0.0, 0.0]), 1);
+    // a background row (ignored), an object point on fragment 0 and one on fragment 1,
+    // both with logits (0, ln 3): p = (1/4, 3/4); cross-entropy ln 4 and ln 4/3
+    let dev = Device::flex();
+    let l3 = 3f32.ln();
+    let logits = Tensor::<2>::from_data(
+        TensorData::new(vec![5.0, 0.0, 0.0, l3, 0.0, l3], [3, 2]),
+        &dev,
+    );
+    let coord = [0.5f32, 0.5, 0.5, 0.01, 0.0, 0.0, 0.09, 0.0, 0.0];
+    let v = fragment_loss(logits, &[0, 1, 1], &coord, &objs, &dev).into_scalar::<f32>();
+    let want = (4f32.ln() + (4f32 / 3.0).ln()) / 2.0;
+    assert!((v - want).abs() < 1e-5, "{v} against {want}");
+    // snapping: spacing 0.1 m, so a prediction stays within 0.05 m of its fragment;
+    // point 0 (fragment 1) is 0.2 m off along y and is cut to 0.05, point 1 (fragment 0)
+    // is 0.01 m from it and stays
+    let mut c = vec![0.1f32, 0.2, 0.0, 0.01, 0.0, 0.0];
+    snap_to_fragments(&mut c, &[0.0, 1.0, 1.0, 0.0], &objs, 1);
+    let want = [0.1f32, 0.05, 0.0, 0.01, 0.0, 0.0];
+    assert!(
+        c.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-6),
+        "{c:?}"
+    );
+}
+
+/// A network with a fragment head loads the weights of one without it only when told
+/// that the head is new; the weights it shares then equal the file's.
+#[test]
+fn weights_load_into_a_network_with_a_new_head_only_when_it_is_named() {
+    let mut cfg = PoseNetConfig::tiny();
+    cfg.coord_head = true;
+    let dev = Device::flex();
+    dev.seed(3);
+    let net = PoseNet::new(&cfg, 9, 2, &dev);
+    let dir = tempfile::tempdir().unwrap();
+    super::model::save(dir.path(), &info_for(&cfg, 9), &net).unwrap();
+    let mut with = cfg.clone();
+    with.fragments = 8;
+    let e = super::model::load_weights(dir.path(), PoseNet::new(&with, 9, 2, &dev), &[])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("missing") && e.contains("frag"), "{e}");
+    let loaded =
+        super::model::load_weights(dir.path(), PoseNet::new(&with, 9, 2, &dev), &["frag"]).unwrap();
+    assert_eq!(fingerprint(&loaded), fingerprint(&net));
+    let (s, _) = sample(9, false);
+    let out = loaded.forward(&data::batch(&[&s], &dev));
+    assert_eq!(out.frag.unwrap().dims(), [cfg.points, 8]);
 }

@@ -41,6 +41,11 @@ pub struct TrainOptions {
     pub dehaze: Option<DehazeSpec>,
     /// Continue from the checkpoint in `out`.
     pub resume: bool,
+    /// Teachers: start from this model directory's weights (a new run: epochs from 0,
+    /// Adam afresh). Its network may differ from `net` in what is not a weight's shape
+    /// (image scale, points, crop) and in its coordinate and fragment heads (those `net`
+    /// adds start as initialised).
+    pub init: Option<PathBuf>,
     /// A [`crate::attention::cache::DehazeCache`] folder for the students' restorations.
     pub dehaze_cache: Option<PathBuf>,
     /// Use at most this many frames (0: all).
@@ -581,6 +586,8 @@ fn start_network(
         // N is how many points are drawn, not a weight's shape: a run may go on with
         // another (the step's cost grows with it)
         want.points = prev.net.points;
+        // nor is the image scale (the RGB a crop is resampled from)
+        want.image_scale = prev.net.image_scale;
         if prev.net != want
             || prev.objects != info.objects
             || prev.in_dim != info.in_dim
@@ -598,8 +605,15 @@ fn start_network(
                 info.net.points, prev.net.points
             ));
         }
+        if prev.net.image_scale != info.net.image_scale {
+            log(&format!(
+                "resuming with image scale {} (the checkpoint was trained at {})",
+                info.net.image_scale, prev.net.image_scale
+            ));
+        }
         info.net = PoseNetConfig {
             points: info.net.points,
+            image_scale: info.net.image_scale,
             ..prev.net.clone()
         };
         info.epochs_done = prev.epochs_done;
@@ -623,6 +637,42 @@ fn start_network(
             n
         };
         n
+    } else if let Some(dir) = &opts.init {
+        let prev = model::read_info(dir)?;
+        let mut want = info.net.clone();
+        want.image_scale = prev.net.image_scale;
+        want.points = prev.net.points;
+        want.crop = prev.net.crop.clone();
+        want.coord_head = prev.net.coord_head;
+        want.fragments = prev.net.fragments;
+        if prev.net != want || prev.objects != info.objects || prev.in_dim != info.in_dim {
+            return Err(Error::invalid(
+                dir.join("config.json"),
+                "net",
+                "--init: a network of another architecture or object set (only the image scale, points, crop and new heads may differ)",
+            ));
+        }
+        // heads the model lacks start as initialised
+        let mut fresh = Vec::new();
+        if info.net.coord_head && !prev.net.coord_head {
+            fresh.push("coord");
+        }
+        if info.net.fragments > 0 && prev.net.fragments == 0 {
+            fresh.push("frag");
+        }
+        let n = PoseNet::new(&info.net, info.in_dim, info.objects.len() + 1, ad);
+        let n = model::load_weights(dir, n, &fresh)?;
+        log(&format!(
+            "starting from the weights of {} ({} epochs){}",
+            dir.display(),
+            prev.epochs_done,
+            if fresh.is_empty() {
+                String::new()
+            } else {
+                format!("; new heads start afresh: {}", fresh.join(", "))
+            }
+        ));
+        n
     } else if let (Some(dir), false) = (&opts.teacher, info.train.variant.from_scratch) {
         let (_, n) = model::load(dir, ad)?;
         n.widen_input(info.in_dim)
@@ -644,15 +694,51 @@ struct StepContext<'a> {
     /// The device with autodiff (the network) and without (the teacher).
     ad: &'a Device,
     base: &'a Device,
+    /// The objects (their surface fragments, for the fragment head's labels).
+    objects: &'a ObjectSet,
+}
+
+/// Weight of the surface-fragment cross-entropy in the loss (a 64-way cross-entropy
+/// starts at ln 64 ≈ 4.2 against the offset terms' ~0.1–0.5).
+pub const FRAG_WEIGHT: f64 = 0.1;
+
+/// The fragment head's loss: cross-entropy of each object point's fragment (the one
+/// nearest its model-frame position, from the coordinate targets), averaged over the
+/// batch's object points.
+pub fn fragment_loss(
+    logits: Tensor<2>,
+    labels: &[u8],
+    coord_targ: &[f32],
+    objects: &ObjectSet,
+    dev: &Device,
+) -> Tensor<1> {
+    let rows = labels.len();
+    let (frag, w): (Vec<i64>, Vec<f32>) = labels
+        .iter()
+        .enumerate()
+        .map(|(i, &l)| {
+            if l == 0 || objects.fragments.is_empty() {
+                return (0, 0.0);
+            }
+            let m = [0, 1, 2].map(|d| f64::from(coord_targ[i * 3 + d]));
+            (objects.fragment_of(usize::from(l), m) as i64, 1.0)
+        })
+        .unzip();
+    let count = w.iter().sum::<f32>().max(1.0);
+    let f_t: Tensor<2, Int> = Tensor::from_data(TensorData::new(frag, [rows, 1]), dev);
+    let w_t: Tensor<2> = Tensor::from_data(TensorData::new(w, [rows, 1]), dev);
+    let logp = log_softmax(logits, 1).gather(1, f_t);
+    (logp * w_t).sum().neg() / f64::from(count)
 }
 
 /// The loss of one batch to back-propagate; the values to log (total, segmentation,
-/// keypoints, centres, distillation); and the coordinate loss (models with that head).
+/// keypoints, centres, distillation); and the coordinate and fragment losses (models with
+/// those heads).
 fn batch_loss(
     net: &PoseNet,
     items: &[Item],
     cx: &StepContext,
-) -> (Tensor<1>, [f64; 5], Option<f64>) {
+) -> (Tensor<1>, [f64; 5], [Option<f64>; 2]) {
     let tc = cx.tc;
     let b = items.len();
     let samples: Vec<&Sample> = items.iter().map(|i| &i.sample).collect();
@@ -687,6 +773,12 @@ fn batch_loss(
     if let Some(c) = l.coord.clone() {
         coord = Some(f64::from(c.clone().into_scalar::<f32>()));
         l_kp = l_kp + c;
+    }
+    let mut frag = None;
+    if let Some(f) = out.frag.clone() {
+        let lf = fragment_loss(f, &labels, &coord_t, cx.objects, cx.ad);
+        frag = Some(f64::from(lf.clone().into_scalar::<f32>()));
+        l_kp = l_kp + lf * FRAG_WEIGHT;
     }
     let mut loss = if tc.variant.no_kp_loss {
         l_kp.clone() * 0.0
@@ -727,7 +819,7 @@ fn batch_loss(
         f64::from(l.ctr.into_scalar::<f32>()),
         l_d_val,
     ];
-    (loss, vals, coord)
+    (loss, vals, [coord, frag])
 }
 
 /// The error of an epoch whose loader thread panicked (the last checkpoint is kept).
@@ -790,7 +882,8 @@ pub fn train(
         .map_or(opts.net.clone(), |t| t.net.clone());
     cfg.check().map_err(crate::error::FieldError::as_setting)?;
     let objects_ids = object_ids(ds, opts, teacher_info.as_ref())?;
-    let objects = ObjectSet::load(ds, &objects_ids, cfg.keypoints)?;
+    let objects =
+        ObjectSet::load(ds, &objects_ids, cfg.keypoints)?.with_fragments(ds, cfg.fragments)?;
     let with_attention = tc.role == Role::Student && !tc.variant.no_attention;
     let in_dim = if with_attention { 10 } else { 9 };
     let distil = tc.role == Role::Student && !tc.variant.no_distill;
@@ -897,6 +990,7 @@ pub fn train(
         teacher: if distil { teacher_net.as_ref() } else { None },
         ad: &ad,
         base: &base,
+        objects: &objects,
     };
     for epoch in info.epochs_done..tc.epochs {
         let te = std::time::Instant::now();
@@ -939,6 +1033,7 @@ pub fn train(
         };
         let mut sums = [0f64; 5];
         let mut coord_sum = 0f64;
+        let mut frag_sum = 0f64;
         let mut steps = 0usize;
         progress.start(per_epoch as u64, &format!("epoch {}", epoch + 1));
         // where the epoch's time goes: waiting for the loader, forward, backward + step
@@ -951,7 +1046,8 @@ pub fn train(
                 continue;
             }
             let tf = std::time::Instant::now();
-            let (loss, vals, coord) = batch_loss(&net, &items, &cx);
+            let (loss, vals, [coord, frag]) = batch_loss(&net, &items, &cx);
+            frag_sum += frag.unwrap_or(0.0);
             if let Some(c) = coord {
                 coord_sum += c;
             }
@@ -993,6 +1089,14 @@ pub fn train(
                 "epoch {}: coordinate loss {:.4}",
                 epoch + 1,
                 coord_sum / steps.max(1) as f64
+            ));
+        }
+        if cfg.fragments > 0 {
+            log(&format!(
+                "epoch {}: fragment loss {:.4} (cross-entropy over {} fragments)",
+                epoch + 1,
+                frag_sum / steps.max(1) as f64,
+                cfg.fragments
             ));
         }
         let m = |i: usize| sums[i] / steps.max(1) as f64;

@@ -868,9 +868,81 @@ fn train_crop_teacher(
     train_tiny(data, out, &a)
 }
 
+/// `--init` starts a crop teacher from another model's weights in a new run: the heads
+/// that model lacks (here the coordinate and fragment heads `tiny-crop` has not) start
+/// afresh, the image scale may differ, and the fragment head trains and is what
+/// `infer --fit fragments` (and `auto`) uses; a model without one is refused.
+#[test]
+fn init_adds_a_fragment_head_that_trains_and_fits() {
+    let d = data_copy();
+    let loc = d.path().join("m/loc");
+    train_tiny(d.path(), &loc, &["--role", "teacher", "--epochs", "1"]).expect_code(0);
+    let a = d.path().join("m/a");
+    train_crop_teacher(d.path(), &a, "1", false, &["--localiser", s(&loc)]).expect_code(0);
+    let b = d.path().join("m/b");
+    let o = train_crop_teacher(
+        d.path(),
+        &b,
+        "1",
+        false,
+        &[
+            "--init",
+            s(&a),
+            "--fragments",
+            "8",
+            "--image-scale",
+            "0.5",
+            "--localiser",
+            s(&loc),
+        ],
+    );
+    o.expect_code(0);
+    for want in [
+        "starting from the weights of",
+        "new heads start afresh: coord, frag",
+        "fragment loss",
+    ] {
+        assert!(o.stderr.contains(want), "{want}: {}", o.stderr);
+    }
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(b.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["net"]["fragments"], 8);
+    assert_eq!(cfg["net"]["coord_head"], true);
+    assert_eq!(cfg["net"]["image_scale"], 0.5);
+    assert_eq!(cfg["epochs_done"], 1);
+    let infer = |m: &Path, out: &Path| {
+        ra6d(&[
+            "infer",
+            "--dataset",
+            s(d.path()),
+            "--model",
+            s(m),
+            "--fit",
+            "fragments",
+            "--jobs",
+            "1",
+            "--out",
+            s(out),
+        ])
+    };
+    let out = d.path().join("p/frag.csv");
+    infer(&b, &out).expect_code(0);
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&out))).unwrap())
+            .unwrap();
+    assert!(side.to_string().contains(r#""fit":"fragments""#), "{side}");
+    let o = infer(&a, &d.path().join("p/none.csv"));
+    o.expect_code(2);
+    assert!(o.stderr.contains("no fragment head"), "{}", o.stderr);
+    assert!(!d.path().join("p/none.csv").exists());
+    // a new run, not a resumed one
+    train_crop_teacher(d.path(), &b, "2", true, &["--init", s(&a)]).expect_code(2);
+}
+
 /// N is a sampling setting, not a weight's shape: a run resumed with another `--points`
 /// goes on from the checkpoint's weights with the new N (and says so), and the model it
-/// ends with records that N; resumed without `--points` it keeps the checkpoint's.
+/// ends with records that N; resumed without `--points` it keeps the checkpoint's. The
+/// same for `--image-scale`.
 #[test]
 fn resume_may_change_the_points_per_cloud() {
     let d = data_copy();
@@ -905,6 +977,19 @@ fn resume_may_change_the_points_per_cloud() {
         serde_json::from_str(&std::fs::read_to_string(out.join("config.json")).unwrap()).unwrap();
     assert_eq!(cfg["net"]["points"], 512);
     assert_eq!(cfg["epochs_done"], 3);
+    // nor is the image scale (what a crop's RGB is resampled from)
+    let o = train_crop_teacher(d.path(), &out, "4", true, &["--image-scale", "0.5"]);
+    o.expect_code(0);
+    assert!(
+        o.stderr
+            .contains("resuming with image scale 0.5 (the checkpoint was trained at 1)"),
+        "{}",
+        o.stderr
+    );
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["net"]["image_scale"], 0.5);
+    assert_eq!(cfg["net"]["points"], 512);
 }
 
 /// A checkpoint whose head scale is not the preset's (made before `head_scale`, when it
