@@ -85,8 +85,10 @@ pub struct Args {
     /// coordinate head's dense model-frame correspondences, the translation that then fits
     /// the voted centre and keypoints; models with a coordinate head), or `auto`: coords
     /// where the model has the head (the better fit, docs/results.md), else keypoints;
-    /// `fragments`: coords, each point's model position kept within the cell of the
-    /// surface fragment its fragment head picks (models with one; `auto` uses it there).
+    /// `fragments` (models with a fragment head; `auto` uses it there): the rotation,
+    /// among the coords fit, a RANSAC of the correspondences kept within their most
+    /// likely fragments' cells and their half-turns about the model axes, under which
+    /// the fragment head finds the points' fragments most likely.
     #[arg(long, value_enum, default_value = "auto")]
     fit: Fit,
     /// Whose frames to run on: default the model's (students aerosol, teachers clean).

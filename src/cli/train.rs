@@ -60,6 +60,9 @@ pub struct Args {
     /// Weight of the keypoint loss.
     #[arg(long, default_value_t = TrainConfig::default().lambda_kp, value_parser = super::range::non_negative)]
     lambda_kp: f64,
+    /// Weight of the surface-fragment cross-entropy (models with --fragments).
+    #[arg(long, default_value_t = TrainConfig::default().lambda_frag, value_parser = super::range::non_negative)]
+    lambda_frag: f64,
     /// Weight of the distillation loss.
     #[arg(long, default_value_t = TrainConfig::default().lambda_distill, value_parser = super::range::non_negative)]
     lambda_distill: f64,
@@ -307,6 +310,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             lambda_distill: args.lambda_distill,
             distill_top: args.distill_top,
             seg_balance: args.seg_balance,
+            lambda_frag: args.lambda_frag,
             seed: args.seed,
             augment: !args.no_augment,
         },

@@ -1,5 +1,6 @@
-//! Rigid fits of point correspondences: Kabsch's least squares, and a trimmed variant
-//! for dense correspondences with outliers.
+//! Rigid fits of point correspondences: Kabsch's least squares, a trimmed variant for
+//! dense correspondences with outliers, and RANSAC for correspondences that mix two
+//! consistent sets (two views that look alike, each point voting for one).
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -78,4 +79,52 @@ pub fn robust_kabsch(
         kept = next;
     }
     Some((r, t, kept.len() as f64 / a.len() as f64))
+}
+
+/// RANSAC over [`kabsch`]: `iters` hypotheses, each from 3 correspondences drawn with a
+/// fixed-seed generator (deterministic for the same input), scored by the pairs within
+/// `thr` of it; the best one's inliers are then fitted by [`robust_kabsch`] (floor
+/// `thr` / 2). Where the dense correspondences split between two poses (a near-symmetric
+/// object, each point's fragment from one or the other view), one fit of all of them
+/// lands between the two; this picks the larger consistent set. Returns the pose and the
+/// share of pairs within `thr` of the best hypothesis; `None` as [`kabsch`].
+pub fn ransac_kabsch(
+    a: &[Vector3<f64>],
+    b: &[Vector3<f64>],
+    thr: f64,
+    iters: usize,
+) -> Option<(Matrix3<f64>, Vector3<f64>, f64)> {
+    let n = a.len();
+    if n != b.len() || n < 3 {
+        return None;
+    }
+    // SplitMix64: a tiny seeded generator, so that the fit is a function of its input
+    let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ n as u64;
+    let mut next = || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) % n as u64) as usize
+    };
+    let mut best: Option<(usize, Vec<usize>)> = None;
+    for _ in 0..iters.max(1) {
+        let (i, j, k) = (next(), next(), next());
+        if i == j || j == k || i == k {
+            continue;
+        }
+        let Some((r, t)) = kabsch(&[a[i], a[j], a[k]], &[b[i], b[j], b[k]]) else {
+            continue;
+        };
+        let inl: Vec<usize> = (0..n)
+            .filter(|&m| (r * a[m] + t - b[m]).norm() <= thr)
+            .collect();
+        if best.as_ref().is_none_or(|(c, _)| inl.len() > *c) {
+            best = Some((inl.len(), inl));
+        }
+    }
+    let (count, inl) = best.filter(|(c, _)| *c >= 3)?;
+    let (sa, sb): (Vec<_>, Vec<_>) = inl.iter().map(|&i| (a[i], b[i])).unzip();
+    let (r, t, _) = robust_kabsch(&sa, &sb, 0.5 * thr)?;
+    Some((r, t, count as f64 / n as f64))
 }

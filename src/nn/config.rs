@@ -457,6 +457,14 @@ pub struct TrainConfig {
     /// 0 for models trained before it existed.
     #[serde(default)]
     pub seg_balance: f64,
+    /// Weight of the surface-fragment cross-entropy (networks with the fragment head; a
+    /// 64-way cross-entropy starts at ln 64 ≈ 4.2 against the offset terms' ~0.1–0.5).
+    #[serde(default = "frag_weight")]
+    pub lambda_frag: f64,
+}
+
+fn frag_weight() -> f64 {
+    0.1
 }
 
 impl Default for TrainConfig {
@@ -473,6 +481,7 @@ impl Default for TrainConfig {
             seed: 0,
             augment: true,
             seg_balance: 0.5,
+            lambda_frag: frag_weight(),
         }
     }
 }

@@ -4,14 +4,15 @@
 use super::data::{self, ObjectSet};
 use super::model::{self, ModelInfo};
 use super::net::PoseNet;
-use super::voting::{kabsch, mean_shift, robust_kabsch, MeanShiftConfig};
+use super::voting::{kabsch, mean_shift, ransac_kabsch, robust_kabsch, MeanShiftConfig};
 use crate::attention::Restorer;
 use crate::dataset::{Dataset, FrameRef};
 use crate::error::{Error, Result};
 use crate::geometry::Pose;
 use crate::image::RgbImage;
+use burn::tensor::activation::log_softmax;
 use burn::tensor::Device;
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use std::path::Path;
 use std::time::Instant;
 
@@ -120,9 +121,9 @@ pub struct Predictor {
     /// Fit the second stage's poses to the coordinate head's dense model-frame
     /// correspondences instead of the voted keypoints (models with `coord_head`).
     pub fit_coords: bool,
-    /// With `fit_coords` and a fragment head: each point's model position is its
-    /// coordinate prediction kept within the cell of its most likely surface fragment
-    /// ([`snap_to_fragments`]).
+    /// With `fit_coords` and a fragment head: the fragment fit (the rotation hypothesis
+    /// under which the fragment head finds the points' fragments most likely, see
+    /// [`vote`]).
     pub fit_fragments: bool,
     /// Whose frames to read: `None`, the model's own (students aerosol, teachers clean).
     /// A plain BOP dataset has one set of frames, read whatever this says.
@@ -423,6 +424,7 @@ impl Predictor {
             &kp,
             &ctr,
             None,
+            None,
             &self.objects,
             &self.mean_shift,
             self.min_points,
@@ -526,25 +528,15 @@ impl Predictor {
         let seg = to_vec(out.seg);
         let kp = to_vec(out.kp);
         let ctr = to_vec(out.ctr);
-        let mut coord = out.coord.filter(|_| self.fit_coords).map(to_vec);
+        let coord = out.coord.filter(|_| self.fit_coords).map(to_vec);
         let frag = out
             .frag
             .filter(|_| self.fit_coords && self.fit_fragments)
-            .map(to_vec);
+            .map(|f| to_vec(log_softmax(f, 1)));
         t.network_ms += tn.elapsed().as_secs_f64() * 1e3;
         let classes = self.objects.ids.len() + 1;
         let n = cfg.points;
-        if let (Some(co), Some(fr)) = (coord.as_mut(), &frag) {
-            let nf = cfg.fragments;
-            for (b, (cls, _, _)) in samples.iter().enumerate() {
-                snap_to_fragments(
-                    &mut co[b * n * 3..(b + 1) * n * 3],
-                    &fr[b * n * nf..(b + 1) * n * nf],
-                    &self.objects,
-                    *cls,
-                );
-            }
-        }
+        let nf = cfg.fragments;
         let n_kp = self.objects.keypoints.first().map_or(0, Vec::len);
         let mut dets = Vec::new();
         for (b, (cls, loc_score, s)) in samples.iter().enumerate() {
@@ -555,6 +547,7 @@ impl Predictor {
                 &kp[b * n * 3 * n_kp..(b + 1) * n * 3 * n_kp],
                 &ctr[b * n * 3..(b + 1) * n * 3],
                 coord.as_ref().map(|c| &c[b * n * 3..(b + 1) * n * 3]),
+                frag.as_ref().map(|f| &f[b * n * nf..(b + 1) * n * nf]),
                 &self.objects,
                 &self.mean_shift,
                 self.min_points,
@@ -842,7 +835,9 @@ pub fn argmax_rows(logits: &[f32], classes: usize) -> Vec<usize> {
 /// centre (point + centre offset, MeanShift); the centre cluster's inliers vote for each
 /// keypoint (point + keypoint offset, MeanShift); Kabsch fits the model's centre and
 /// keypoints to the voted ones — or, given `coord` (the coordinate head's model-frame
-/// position of every point), a [`robust_kabsch`] of the inliers' correspondences. `only`: vote for this class alone (a crop's object);
+/// position of every point), a [`robust_kabsch`] of the inliers' correspondences; given
+/// also `frag` (the fragment head's log-probabilities, `[n·F]`), the rotation among
+/// `fragment_fit`'s hypotheses that `fragment_likelihood` ranks first. `only`: vote for this class alone (a crop's object);
 /// `origin` is added back to positions taken relative to it. Returns the detections and
 /// the milliseconds spent voting and fitting.
 #[allow(clippy::too_many_arguments)]
@@ -852,6 +847,7 @@ pub fn vote(
     kp: &[f32],
     ctr: &[f32],
     coord: Option<&[f32]>,
+    frag: Option<&[f32]>,
     objects: &ObjectSet,
     ms: &MeanShiftConfig,
     min_points: usize,
@@ -912,19 +908,32 @@ pub fn vote(
         // Kabsch), the translation that then fits the voted centre and keypoints best
         // (the correspondences' own translation is further off); else Kabsch of the voted
         // keypoints
-        let fitted = match coord {
-            Some(co) => {
+        let k = found.len() as f64;
+        let mean = |v: &[Vector3<f64>]| v.iter().sum::<Vector3<f64>>() / k;
+        let with_t = |r: Matrix3<f64>| (r, mean(&found) - r * mean(&model_pts));
+        let fitted = match (coord, frag) {
+            (Some(co), None) => {
                 let (m, c): (Vec<_>, Vec<_>) =
                     voters.iter().map(|&i| (off(co, i * 3), p(i))).unzip();
                 let floor = 0.02 * objects.diameters[ci];
-                robust_kabsch(&m, &c, floor).map(|(r, _, _)| {
-                    let k = found.len() as f64;
-                    let mean = |v: &[Vector3<f64>]| v.iter().sum::<Vector3<f64>>() / k;
-                    let tr = mean(&found) - r * mean(&model_pts);
-                    (r, tr)
+                robust_kabsch(&m, &c, floor).map(|(r, _, _)| with_t(r))
+            }
+            (Some(co), Some(fl)) => {
+                let pts: Vec<Vector3<f64>> = voters.iter().map(|&i| p(i)).collect();
+                // each hypothesis with its translation; the one the fragment head finds
+                // most likely
+                fragment_fit(co, fl, &voters, &pts, objects, cls).and_then(|hyps| {
+                    hyps.into_iter()
+                        .map(with_t)
+                        .map(|(r, t)| {
+                            let ll = fragment_likelihood(fl, &voters, &pts, &r, &t, objects, cls);
+                            (ll, r, t)
+                        })
+                        .max_by(|a, b| a.0.total_cmp(&b.0))
+                        .map(|(_, r, t)| (r, t))
                 })
             }
-            None => kabsch(&model_pts, &found),
+            _ => kabsch(&model_pts, &found),
         };
         if let Some((r, tr)) = fitted {
             dets.push(Detection {
@@ -937,6 +946,93 @@ pub fn vote(
         t_fit += tf.elapsed().as_secs_f64() * 1e3;
     }
     (dets, t_vote, t_fit)
+}
+
+/// The rotations the fragment fit weighs (`fragment_fit`): the robust Kabsch of the
+/// coordinate head's correspondences, RANSAC ([`ransac_kabsch`], threshold 0.1 d) of
+/// the same correspondences kept within their fragments' cells ([`snap_to_fragments`]),
+/// and each of the two turned by a half-turn about each model axis through the object's
+/// centre (the views a near-symmetric object confuses). `None` without a fit.
+fn fragment_fit(
+    coord: &[f32],
+    frag_logp: &[f32],
+    voters: &[usize],
+    pts: &[Vector3<f64>],
+    objects: &ObjectSet,
+    cls: usize,
+) -> Option<Vec<Matrix3<f64>>> {
+    let nf = objects.fragments.get(cls - 1).map_or(0, Vec::len);
+    if nf == 0 {
+        return None;
+    }
+    let d = objects.diameters[cls - 1];
+    let at = |v: &[f32], i: usize| {
+        Vector3::new(
+            f64::from(v[i * 3]),
+            f64::from(v[i * 3 + 1]),
+            f64::from(v[i * 3 + 2]),
+        )
+    };
+    let raw: Vec<Vector3<f64>> = voters.iter().map(|&i| at(coord, i)).collect();
+    let mut snapped: Vec<f32> = voters
+        .iter()
+        .flat_map(|&i| coord[i * 3..i * 3 + 3].to_vec())
+        .collect();
+    let logits: Vec<f32> = voters
+        .iter()
+        .flat_map(|&i| frag_logp[i * nf..(i + 1) * nf].to_vec())
+        .collect();
+    snap_to_fragments(&mut snapped, &logits, objects, cls);
+    let snapped: Vec<Vector3<f64>> = (0..voters.len()).map(|i| at(&snapped, i)).collect();
+    let mut base = Vec::new();
+    if let Some((r, _, _)) = robust_kabsch(&raw, pts, 0.02 * d) {
+        base.push(r);
+    }
+    if let Some((r, _, _)) = ransac_kabsch(&snapped, pts, 0.1 * d, 256) {
+        base.push(r);
+    }
+    if base.is_empty() {
+        return None;
+    }
+    let turns = [
+        Matrix3::identity(),
+        Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0)),
+        Matrix3::from_diagonal(&Vector3::new(-1.0, 1.0, -1.0)),
+        Matrix3::from_diagonal(&Vector3::new(-1.0, -1.0, 1.0)),
+    ];
+    Some(
+        base.iter()
+            .flat_map(|r| turns.iter().map(move |h| r * h))
+            .collect(),
+    )
+}
+
+/// The mean log-probability, under the fragment head, of the fragments a pose puts the
+/// voters' points on: each point taken into the model frame (Rᵀ(p − t)), its nearest
+/// fragment, that fragment's log-probability at the point.
+fn fragment_likelihood(
+    frag_logp: &[f32],
+    voters: &[usize],
+    pts: &[Vector3<f64>],
+    r: &Matrix3<f64>,
+    t: &Vector3<f64>,
+    objects: &ObjectSet,
+    cls: usize,
+) -> f64 {
+    let nf = objects.fragments.get(cls - 1).map_or(0, Vec::len);
+    if nf == 0 || voters.is_empty() {
+        return f64::NEG_INFINITY;
+    }
+    let sum: f64 = voters
+        .iter()
+        .zip(pts)
+        .map(|(&i, p)| {
+            let m = r.transpose() * (p - t);
+            let f = objects.fragment_of(cls, [m.x, m.y, m.z]);
+            f64::from(frag_logp[i * nf + f])
+        })
+        .sum();
+    sum / voters.len() as f64
 }
 
 /// Keeps each point's coordinate prediction (`coord`, `[n·3]`, m) within the cell of its

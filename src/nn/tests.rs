@@ -382,6 +382,7 @@ fn voting_on_exact_offsets_recovers_the_pose() {
         &tg.kp,
         &tg.ctr,
         None,
+        None,
         &objects(),
         &MeanShiftConfig::default(),
         10,
@@ -402,6 +403,7 @@ fn voting_on_exact_offsets_recovers_the_pose() {
         &tg.kp,
         &tg.ctr,
         None,
+        None,
         &objects(),
         &MeanShiftConfig::default(),
         10,
@@ -419,6 +421,7 @@ fn voting_on_exact_offsets_recovers_the_pose() {
         &label,
         &tgo.kp,
         &tgo.ctr,
+        None,
         None,
         &objects(),
         &MeanShiftConfig::default(),
@@ -440,6 +443,7 @@ fn voting_on_exact_offsets_recovers_the_pose() {
         &tgo.kp,
         &tgo.ctr,
         Some(&tgo.coord),
+        None,
         &objects(),
         &MeanShiftConfig::default(),
         10,
@@ -650,6 +654,7 @@ fn ground_truth_labels_and_noisy_offsets_vote_to_99_percent() {
                 &label,
                 &kp,
                 &ctr,
+                None,
                 None,
                 &objs,
                 &MeanShiftConfig::default(),
@@ -917,4 +922,72 @@ fn weights_load_into_a_network_with_a_new_head_only_when_it_is_named() {
     let (s, _) = sample(9, false);
     let out = loaded.forward(&data::batch(&[&s], &dev));
     assert_eq!(out.frag.unwrap().dims(), [cfg.points, 8]);
+}
+
+/// The fragment fit: when 60 % of the coordinate head's model positions are those of
+/// the view a half-turn about the model z axis away (what a regression of a
+/// near-symmetric object gives) but the fragment head names each point's true
+/// fragment, the coordinate fit alone takes the wrong view and the fragment fit (RANSAC
+/// of the positions kept in their fragments' cells, the hypothesis the fragment head
+/// finds most likely) the right one, to within 1°.
+#[test]
+fn the_fragment_fit_takes_the_view_the_fragments_name() {
+    use super::infer::vote;
+    use super::voting::MeanShiftConfig;
+    let mut cfg = PoseNetConfig::tiny();
+    cfg.points = 2048;
+    let (view, mut fr, k) = frame();
+    let r = *nalgebra::Rotation3::from_euler_angles(0.4, -0.7, 1.9).matrix();
+    let t = Vector3::new(12.0, -30.0, 690.0);
+    fr.poses = vec![(1, Pose::new(r, t))];
+    let mut rng = data::rng_for(2, 0, 0);
+    let px = data::choose_pixels(&view.depth, None, cfg.points, &mut rng).unwrap();
+    let o = [0.0f32, 0.0, 0.7];
+    let s = data::build_sample(&cfg, &view, &k, &px, &fr.labels, false, o);
+    let tg = data::targets(&s, &fr, &objects());
+    let label: Vec<usize> = s.labels.iter().map(|&l| usize::from(l)).collect();
+    let on: Vec<usize> = (0..label.len()).filter(|&i| label[i] == 1).collect();
+    assert!(on.len() > 60, "{} object points", on.len());
+    // 16 fragment centres: the true positions of every few object points
+    let mut objs = objects();
+    let at = |i: usize| [0, 1, 2].map(|d| f64::from(tg.coord[i * 3 + d]));
+    objs.fragments = vec![on
+        .iter()
+        .step_by(on.len() / 16)
+        .take(16)
+        .map(|&i| at(i))
+        .collect()];
+    let nf = objs.fragments[0].len();
+    let mut logp = vec![(0.15f32 / (nf - 1) as f32).ln(); label.len() * nf];
+    let mut coord = tg.coord.clone();
+    for (j, &i) in on.iter().enumerate() {
+        let f = objs.fragment_of(1, at(i));
+        logp[i * nf + f] = 0.85f32.ln();
+        if j % 5 < 3 {
+            coord[i * 3] = -coord[i * 3];
+            coord[i * 3 + 1] = -coord[i * 3 + 1];
+        }
+    }
+    let fit = |frag: Option<&[f32]>| {
+        let (d, _, _) = vote(
+            &s.xyz,
+            &label,
+            &tg.kp,
+            &tg.ctr,
+            Some(&coord),
+            frag,
+            &objs,
+            &MeanShiftConfig::default(),
+            10,
+            Some(1),
+            o,
+        );
+        assert_eq!(d.len(), 1);
+        let c = ((d[0].pose.r.transpose() * r).trace() - 1.0) / 2.0;
+        c.clamp(-1.0, 1.0).acos().to_degrees()
+    };
+    let wrong = fit(None);
+    assert!(wrong > 90.0, "the coordinate fit: {wrong}°");
+    let right = fit(Some(&logp));
+    assert!(right < 1.0, "the fragment fit: {right}°");
 }

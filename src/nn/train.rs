@@ -698,10 +698,6 @@ struct StepContext<'a> {
     objects: &'a ObjectSet,
 }
 
-/// Weight of the surface-fragment cross-entropy in the loss (a 64-way cross-entropy
-/// starts at ln 64 ≈ 4.2 against the offset terms' ~0.1–0.5).
-pub const FRAG_WEIGHT: f64 = 0.1;
-
 /// The fragment head's loss: cross-entropy of each object point's fragment (the one
 /// nearest its model-frame position, from the coordinate targets), averaged over the
 /// batch's object points.
@@ -778,7 +774,7 @@ fn batch_loss(
     if let Some(f) = out.frag.clone() {
         let lf = fragment_loss(f, &labels, &coord_t, cx.objects, cx.ad);
         frag = Some(f64::from(lf.clone().into_scalar::<f32>()));
-        l_kp = l_kp + lf * FRAG_WEIGHT;
+        l_kp = l_kp + lf * tc.lambda_frag;
     }
     let mut loss = if tc.variant.no_kp_loss {
         l_kp.clone() * 0.0

@@ -13,7 +13,7 @@
 //! [`MeanShiftConfig`] is 0.04, i.e. 4 cm when the votes are in metres (FFB6D's
 //! setting); scale it (e.g. 40.0) when the votes are in millimetres.
 
-pub use crate::geometry::kabsch::{kabsch, robust_kabsch};
+pub use crate::geometry::kabsch::{kabsch, ransac_kabsch, robust_kabsch};
 use nalgebra::{Matrix3, Vector3};
 
 /// Largest number of seeds [`mean_shift`] moves. With more input points than this, an
@@ -453,6 +453,43 @@ mod tests {
         // the plain fit is pulled off by the outliers
         let (rp, _) = kabsch(&a, &b).expect("fit");
         assert!((rp - r).norm() > 1e-3);
+    }
+
+    /// Correspondences split between two poses a half-turn apart (55 % and 45 % of the
+    /// points, as a near-symmetric object's fragments split): RANSAC recovers the larger
+    /// set's pose exactly and reports its share; a plain fit of all lands between.
+    #[test]
+    fn ransac_kabsch_picks_the_larger_of_two_consistent_sets() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let r = random_rotation(&mut rng);
+        let t = Vector3::new(-0.02, 0.03, 0.6);
+        let half = nalgebra::Matrix3::from_diagonal(&Vector3::new(-1.0, -1.0, 1.0));
+        let b: Vec<Vector3<f64>> = (0..200)
+            .map(|_| r * uniform_vec(&mut rng, 0.08) + t)
+            .collect();
+        // model positions: the true ones for 110 points, the half-turned ones for 90
+        let a: Vec<Vector3<f64>> = b
+            .iter()
+            .enumerate()
+            .map(|(i, q)| {
+                let m = r.transpose() * (q - t);
+                if i % 20 < 11 {
+                    m
+                } else {
+                    half * m
+                }
+            })
+            .collect();
+        let (re, te, share) = ransac_kabsch(&a, &b, 0.005, 256).expect("fit");
+        assert!((re - r).norm() < 1e-9, "rotation {}", (re - r).norm());
+        assert!((te - t).norm() < 1e-9, "translation {}", (te - t).norm());
+        assert!((share - 0.55).abs() < 1e-9, "share {share}");
+        // deterministic: the same input gives the same fit
+        let again = ransac_kabsch(&a, &b, 0.005, 256).expect("fit");
+        assert_eq!(again.0, re);
+        let (rp, _) = kabsch(&a, &b).expect("fit");
+        assert!((rp - r).norm() > 0.1, "the plain fit {}", (rp - r).norm());
+        assert!(ransac_kabsch(&a[..2], &b[..2], 0.005, 10).is_none());
     }
 
     #[test]
