@@ -122,6 +122,10 @@ pub struct ModelInfo {
     /// Whether the batch-norm statistics were re-estimated after the last epoch.
     #[serde(default)]
     pub precise_bn: bool,
+    /// The model this training started from (`ra6d train --init`) and its epochs; its
+    /// own history is not in `history`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init: Option<String>,
 }
 
 impl ModelInfo {

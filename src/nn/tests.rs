@@ -222,6 +222,7 @@ fn info_for(cfg: &PoseNetConfig, in_dim: usize) -> super::model::ModelInfo {
         history: Vec::new(),
         parameters: 0,
         precise_bn: false,
+        init: None,
     }
 }
 

@@ -619,6 +619,7 @@ fn start_network(
         info.epochs_done = prev.epochs_done;
         info.history = prev.history;
         info.precise_bn = prev.precise_bn;
+        info.init = prev.init;
         // Adam's moments (and the weights they go with), when the checkpoint has the
         // optimiser state of its epoch
         let n = if optimizer_state_exists(&opts.out, info.epochs_done) {
@@ -662,6 +663,7 @@ fn start_network(
         }
         let n = PoseNet::new(&info.net, info.in_dim, info.objects.len() + 1, ad);
         let n = model::load_weights(dir, n, &fresh)?;
+        info.init = Some(format!("{} ({} epochs)", dir.display(), prev.epochs_done));
         log(&format!(
             "starting from the weights of {} ({} epochs){}",
             dir.display(),
@@ -957,6 +959,7 @@ pub fn train(
         history: Vec::new(),
         parameters: 0,
         precise_bn: false,
+        init: None,
     };
     let (mut net, resumed_optim) = start_network(opts, &mut info, &ad, log)?;
     info.parameters = net.num_params();

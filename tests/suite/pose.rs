@@ -910,6 +910,7 @@ fn init_adds_a_fragment_head_that_trains_and_fits() {
     assert_eq!(cfg["net"]["coord_head"], true);
     assert_eq!(cfg["net"]["image_scale"], 0.5);
     assert_eq!(cfg["epochs_done"], 1);
+    assert_eq!(cfg["init"], format!("{} (1 epochs)", s(&a)));
     let infer = |m: &Path, out: &Path| {
         ra6d(&[
             "infer",
