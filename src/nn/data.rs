@@ -105,7 +105,8 @@ impl ObjectSet {
 
     /// The same set with `n` surface-fragment centres per object: farthest-point samples
     /// of `models/obj_XXXXXX.ply`'s vertices (deterministic, so training and inference
-    /// on the same meshes get the same fragments). `n` = 0 leaves the set as it is.
+    /// on the same meshes get the same fragments). `n` = 0 leaves the set as it is; an
+    /// object whose mesh the dataset lacks gets none.
     pub fn with_fragments(mut self, ds: &crate::dataset::Dataset, n: usize) -> crate::Result<Self> {
         if n == 0 {
             return Ok(self);
@@ -113,6 +114,12 @@ impl ObjectSet {
         self.fragments = Vec::with_capacity(self.ids.len());
         for &id in &self.ids {
             let path = ds.mesh_path(id);
+            if !path.exists() {
+                // a dataset without this object's mesh: no fragments for it (its poses
+                // fall back to the coordinate fit)
+                self.fragments.push(Vec::new());
+                continue;
+            }
             let mesh = crate::io::mesh::load_mesh(&path)?;
             let c: Vec<[f64; 3]> = mesh
                 .farthest_point_keypoints(n)

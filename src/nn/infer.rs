@@ -911,6 +911,8 @@ pub fn vote(
         let k = found.len() as f64;
         let mean = |v: &[Vector3<f64>]| v.iter().sum::<Vector3<f64>>() / k;
         let with_t = |r: Matrix3<f64>| (r, mean(&found) - r * mean(&model_pts));
+        // the fragment fit where this object has fragments, else the coordinate fit
+        let frag = frag.filter(|_| objects.fragments.get(ci).is_some_and(|f| !f.is_empty()));
         let fitted = match (coord, frag) {
             (Some(co), None) => {
                 let (m, c): (Vec<_>, Vec<_>) =
