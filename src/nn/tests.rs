@@ -363,17 +363,33 @@ fn targets_point_from_each_object_point_to_its_keypoints() {
     assert!(t.kp[bg * 24..bg * 24 + 24].iter().all(|&x| x == 0.0));
 }
 
-#[test]
-fn voting_on_exact_offsets_recovers_the_pose() {
-    use super::infer::vote;
-    use super::voting::MeanShiftConfig;
-    let cfg = PoseNetConfig::tiny();
+/// [`frame`] with its object at a fixed pose (R, t in mm), and `points` pixels drawn
+/// with a fixed seed.
+fn posed_frame(
+    points: usize,
+) -> (
+    View,
+    Frame,
+    Intrinsics,
+    nalgebra::Matrix3<f64>,
+    Vector3<f64>,
+    Vec<usize>,
+) {
     let (view, mut fr, k) = frame();
     let r = *nalgebra::Rotation3::from_euler_angles(0.4, -0.7, 1.9).matrix();
     let t = Vector3::new(12.0, -30.0, 690.0);
     fr.poses = vec![(1, Pose::new(r, t))];
     let mut rng = data::rng_for(2, 0, 0);
-    let px = data::choose_pixels(&view.depth, None, cfg.points, &mut rng).unwrap();
+    let px = data::choose_pixels(&view.depth, None, points, &mut rng).unwrap();
+    (view, fr, k, r, t, px)
+}
+
+#[test]
+fn voting_on_exact_offsets_recovers_the_pose() {
+    use super::infer::vote;
+    use super::voting::MeanShiftConfig;
+    let cfg = PoseNetConfig::tiny();
+    let (view, fr, k, r, t, px) = posed_frame(cfg.points);
     let s = data::build_sample(&cfg, &view, &k, &px, &fr.labels, false, [0.0; 3]);
     let tg = data::targets(&s, &fr, &objects());
     let label: Vec<usize> = s.labels.iter().map(|&l| usize::from(l)).collect();
@@ -937,12 +953,7 @@ fn the_fragment_fit_takes_the_view_the_fragments_name() {
     use super::voting::MeanShiftConfig;
     let mut cfg = PoseNetConfig::tiny();
     cfg.points = 2048;
-    let (view, mut fr, k) = frame();
-    let r = *nalgebra::Rotation3::from_euler_angles(0.4, -0.7, 1.9).matrix();
-    let t = Vector3::new(12.0, -30.0, 690.0);
-    fr.poses = vec![(1, Pose::new(r, t))];
-    let mut rng = data::rng_for(2, 0, 0);
-    let px = data::choose_pixels(&view.depth, None, cfg.points, &mut rng).unwrap();
+    let (view, fr, k, r, _, px) = posed_frame(cfg.points);
     let o = [0.0f32, 0.0, 0.7];
     let s = data::build_sample(&cfg, &view, &k, &px, &fr.labels, false, o);
     let tg = data::targets(&s, &fr, &objects());
