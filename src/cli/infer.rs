@@ -66,6 +66,13 @@ pub struct Args {
     /// `eval` takes).
     #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=8))]
     candidates: u32,
+    /// Two-stage models: run the crop network K times on each localised object, each
+    /// pass with its own draw of the crop's points, and keep the medoid of the K
+    /// estimates (the one whose keypoints lie closest to where the others put them).
+    /// The teacher gained 0.9–4.2 points with K = 5 on four seeds (docs/results.md,
+    /// "Session 19"), at K times the crop network's time.
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
+    passes: u32,
     /// Output CSV.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -151,6 +158,12 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             anyhow::bail!("--candidates needs a two-stage model (with a localiser)");
         }
         pred.candidates = args.candidates as usize;
+    }
+    if args.passes > 1 {
+        if pred.localiser.is_none() {
+            anyhow::bail!("--passes needs a two-stage model (with a localiser)");
+        }
+        pred.passes = args.passes as usize;
     }
     if args.oracle_centres {
         if pred.localiser.is_none() {
@@ -360,6 +373,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             _ => "keypoints",
         },
         "candidates": args.candidates,
+        "passes": pred.passes,
         "objects": pred.info.objects,
         "dehaze": pred.info.dehaze,
         "variant": {

@@ -118,6 +118,10 @@ pub struct Predictor {
     /// Two-stage models: up to this many localisations of each object per frame, each
     /// its own crop and estimate (best first; 1: the localiser's best alone).
     pub candidates: usize,
+    /// Two-stage models: the crop network this many times on each localisation (each
+    /// pass its own draw of the crop's points); of the passes' estimates the medoid is
+    /// kept ([`Predictor::medoid`]). 1: one pass.
+    pub passes: usize,
     /// Fit the second stage's poses to the coordinate head's dense model-frame
     /// correspondences instead of the voted keypoints (models with `coord_head`).
     pub fit_coords: bool,
@@ -203,6 +207,7 @@ impl Predictor {
             localiser,
             oracle_centres: false,
             candidates: 1,
+            passes: 1,
             fit_coords: false,
             fit_fragments: false,
             condition: None,
@@ -335,11 +340,26 @@ impl Predictor {
                 t.localise_ms = tl.elapsed().as_secs_f64() * 1e3 - td;
                 // second stage: a metric crop around each localised object
                 let view = self.view(&raw, &mut t)?;
-                self.predict_crops(&view, &k, &found, &mut rng, &mut t)
+                let mut all: Vec<Vec<Detection>> = vec![Vec::new(); found.len()];
+                for _ in 0..self.passes.max(1) {
+                    let next = self.predict_crops(&view, &k, &found, &mut rng, &mut t);
+                    for (a, n) in all.iter_mut().zip(next) {
+                        a.extend(n);
+                    }
+                }
+                all.iter().filter_map(|a| self.medoid(a)).collect()
             }
         };
         t.total_ms = t_all.elapsed().as_secs_f64() * 1e3;
         Ok((dets, t))
+    }
+
+    /// [`medoid`] of one object's estimates, by its keypoints and centre.
+    fn medoid(&self, a: &[Detection]) -> Option<Detection> {
+        let cls = self.objects.class_of(a.first()?.obj_id)?;
+        let mut pts = self.objects.keypoints[cls - 1].clone();
+        pts.push(self.objects.centres[cls - 1]);
+        medoid(a, &pts)
     }
 
     /// The GT centres of the frame's instances of the model's objects, as detections.
@@ -477,7 +497,8 @@ impl Predictor {
 
     /// The second stage: for each localised object a metric crop around its centre, all
     /// crops of the frame through the network as one batch, then voting and the fit of
-    /// the crop's object. An object the localiser missed gets no estimate.
+    /// the crop's object. An object the localiser missed gets no estimate. One entry
+    /// per localisation in `found`, `None` where it gave no estimate.
     fn predict_crops(
         &self,
         view: &data::View,
@@ -485,15 +506,16 @@ impl Predictor {
         found: &[Detection],
         rng: &mut rand_chacha::ChaCha8Rng,
         t: &mut StageTimes,
-    ) -> Vec<Detection> {
+    ) -> Vec<Option<Detection>> {
+        let mut dets = vec![None; found.len()];
         let Some(cc) = &self.info.net.crop else {
-            return Vec::new();
+            return dets;
         };
         let ta = Instant::now();
         let mut cfg = self.info.net.clone();
         cfg.points = self.points;
         let mut samples = Vec::new();
-        for d in found {
+        for (i, d) in found.iter().enumerate() {
             let Some(cls) = self.objects.class_of(d.obj_id) else {
                 continue;
             };
@@ -516,14 +538,14 @@ impl Predictor {
                 self.info.in_dim == 10,
                 origin,
             );
-            samples.push((cls, d.score, s));
+            samples.push((i, cls, d.score, s));
         }
         t.agp_ms += ta.elapsed().as_secs_f64() * 1e3;
         if samples.is_empty() {
-            return Vec::new();
+            return dets;
         }
         let tn = Instant::now();
-        let refs: Vec<&data::Sample> = samples.iter().map(|(_, _, s)| s).collect();
+        let refs: Vec<&data::Sample> = samples.iter().map(|(_, _, _, s)| s).collect();
         let out = self.net.forward(&data::batch(&refs, &self.dev));
         let seg = to_vec(out.seg);
         let kp = to_vec(out.kp);
@@ -538,8 +560,7 @@ impl Predictor {
         let n = cfg.points;
         let nf = cfg.fragments;
         let n_kp = self.objects.keypoints.first().map_or(0, Vec::len);
-        let mut dets = Vec::new();
-        for (b, (cls, loc_score, s)) in samples.iter().enumerate() {
+        for (b, (i, cls, loc_score, s)) in samples.iter().enumerate() {
             let label = argmax_rows(&seg[b * n * classes..(b + 1) * n * classes], classes);
             let (found, voting, fit) = vote(
                 &s.xyz,
@@ -556,11 +577,11 @@ impl Predictor {
             );
             t.voting_ms += voting;
             t.fit_ms += fit;
-            dets.extend(found.into_iter().map(|mut d| {
-                // the crop's inlier share, times the localiser's
+            // one object per crop: the crop's inlier share, times the localiser's
+            dets[*i] = found.into_iter().next().map(|mut d| {
                 d.score *= loc_score.max(1e-6).sqrt();
                 d
-            }));
+            });
         }
         dets
     }
@@ -829,6 +850,34 @@ pub fn argmax_rows(logits: &[f32], classes: usize) -> Vec<usize> {
                 .unwrap_or(0)
         })
         .collect()
+}
+
+/// Of several estimates of one object, the one whose model points `pts` (m, model
+/// frame) lie closest, summed over the others, to where the others put them (the first
+/// of equals; `None` for none). One estimate is its own medoid.
+pub fn medoid(a: &[Detection], pts: &[[f64; 3]]) -> Option<Detection> {
+    let placed: Vec<Vec<Vector3<f64>>> = a
+        .iter()
+        .map(|d| {
+            pts.iter()
+                .map(|p| d.pose.r * Vector3::from(*p) * 1000.0 + d.pose.t)
+                .collect()
+        })
+        .collect();
+    let cost = |i: usize| -> f64 {
+        placed
+            .iter()
+            .map(|q| {
+                q.iter()
+                    .zip(&placed[i])
+                    .map(|(x, y)| (x - y).norm())
+                    .sum::<f64>()
+            })
+            .sum()
+    };
+    (0..a.len())
+        .min_by(|&i, &j| cost(i).total_cmp(&cost(j)))
+        .map(|i| a[i].clone())
 }
 
 /// Poses from per-point outputs: for each object, the points labelled as it vote for the

@@ -1003,3 +1003,29 @@ fn the_fragment_fit_takes_the_view_the_fragments_name() {
     let right = fit(Some(&logp));
     assert!(right < 1.0, "the fragment fit: {right}°");
 }
+
+#[test]
+fn the_medoid_of_several_estimates_is_the_one_nearest_the_others() {
+    use super::infer::{medoid, Detection};
+    let at = |x: f64, yaw: f64| Detection {
+        obj_id: 1,
+        pose: Pose::new(
+            *nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).matrix(),
+            Vector3::new(x, 0.0, 500.0),
+        ),
+        score: 0.5,
+        centre: [0.0; 3],
+    };
+    // the model origin alone: summed distances 110, 100 and 190 mm
+    let origin = [[0.0; 3]];
+    let a = [at(0.0, 0.0), at(10.0, 0.0), at(100.0, 0.0)];
+    assert_eq!(medoid(&a, &origin).unwrap().pose.t.x, 10.0);
+    // a point 0.1 m out on the model's x axis tells rotations apart: the half-turned
+    // estimate puts it 200 mm from the other two, which lie 10 mm apart
+    let pts = [[0.1, 0.0, 0.0]];
+    let b = [at(0.0, std::f64::consts::PI), at(0.0, 0.0), at(10.0, 0.0)];
+    let m = medoid(&b, &pts).unwrap();
+    assert!(m.pose.r[(0, 0)] > 0.0, "{:?}", m.pose);
+    assert!(medoid(&[], &pts).is_none());
+    assert_eq!(medoid(&a[2..], &pts).unwrap().pose.t.x, 100.0);
+}

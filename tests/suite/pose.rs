@@ -699,6 +699,48 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         (e.len(), keys.len())
     };
     let (one, _) = rows(&out);
+    // several passes of the crop network keep one estimate (their medoid) of every
+    // localisation that any pass gave one for
+    let plain = d.path().join("p/passes.csv");
+    let o = ra6d(&[
+        "infer",
+        "--dataset",
+        s(d.path()),
+        "--model",
+        s(&m),
+        "--out",
+        s(&plain),
+        "--passes",
+        "3",
+        "--jobs",
+        "1",
+    ]);
+    o.expect_code(0);
+    let (n3, keys3) = rows(&plain);
+    assert!(
+        n3 == keys3 && n3 >= one,
+        "{n3} rows, {keys3} objects, {one} with one pass"
+    );
+    let side3: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&plain))).unwrap())
+            .unwrap();
+    assert_eq!(
+        (side["passes"].clone(), side3["passes"].clone()),
+        (1.into(), 3.into())
+    );
+    for (model, k) in [(&loc, "2"), (&m, "0")] {
+        let o = ra6d(&[
+            "infer",
+            "--dataset",
+            s(d.path()),
+            "--model",
+            s(model),
+            "--passes",
+            k,
+        ]);
+        o.expect_code(2);
+        assert!(o.stderr.contains("passes"), "{}", o.stderr);
+    }
     let many = d.path().join("p/many.csv");
     let infer_many = |extra: &[&str]| {
         let mut a = vec![
