@@ -728,19 +728,24 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         (side["passes"].clone(), side3["passes"].clone()),
         (1.into(), 3.into())
     );
-    for (model, k) in [(&loc, "2"), (&m, "0")] {
-        let o = ra6d(&[
-            "infer",
-            "--dataset",
-            s(d.path()),
-            "--model",
-            s(model),
-            "--passes",
-            k,
-        ]);
-        o.expect_code(2);
-        assert!(o.stderr.contains("passes"), "{}", o.stderr);
-    }
+    // a whole-frame model has no localiser to ask, and 0 candidates or passes is no
+    // setting
+    let refused = |flag: &str| {
+        for (model, k) in [(&loc, "2"), (&m, "0")] {
+            let o = ra6d(&[
+                "infer",
+                "--dataset",
+                s(d.path()),
+                "--model",
+                s(model),
+                flag,
+                k,
+            ]);
+            o.expect_code(2);
+            assert!(o.stderr.contains(&flag[2..]), "{}", o.stderr);
+        }
+    };
+    refused("--passes");
     let many = d.path().join("p/many.csv");
     let infer_many = |extra: &[&str]| {
         let mut a = vec![
@@ -777,20 +782,7 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&many))).unwrap())
             .unwrap();
     assert_eq!(side["candidates"], 3, "{side}");
-    // a whole-frame model has no localiser to ask, and 0 candidates is no setting
-    for (model, k) in [(&loc, "2"), (&m, "0")] {
-        let o = ra6d(&[
-            "infer",
-            "--dataset",
-            s(d.path()),
-            "--model",
-            s(model),
-            "--candidates",
-            k,
-        ]);
-        o.expect_code(2);
-        assert!(o.stderr.contains("candidates"), "{}", o.stderr);
-    }
+    refused("--candidates");
     // on the GT centres every instance gets a crop, so every object of a frame an estimate
     let o = ra6d(&[
         "infer",
