@@ -119,6 +119,13 @@ pub struct Args {
     /// not for students). With --resume: default the checkpoint's.
     #[arg(long, value_name = "N")]
     fragments: Option<usize>,
+    /// Farthest-point draws: K·N pixels drawn, the cloud the first N of their
+    /// farthest-point order in the image plane, so that every point level (a prefix of
+    /// the cloud) covers the crop evenly (1: the plain draw reordered; 0: the plain draw;
+    /// not for students: they take their teacher's). With --resume: default the
+    /// checkpoint's.
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u32).range(0..=16))]
+    fps_pool: Option<u32>,
     /// Teachers: start from this model's weights instead of fresh ones (a new run,
     /// Adam afresh). It may differ in image scale, points and crop, and lack the
     /// coordinate or fragment head (which then start afresh).
@@ -262,6 +269,12 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         net.coord_head |= f > 0;
         net.check().map_err(ra6d::error::FieldError::as_setting)?;
     }
+    if let Some(k) = args.fps_pool {
+        if args.teacher.is_some() {
+            anyhow::bail!("--fps-pool: a student takes its teacher's draw");
+        }
+        net.fps_pool = k as usize;
+    }
     // a resumed run goes on with the checkpoint's N, image scale and fragments unless
     // --points, --image-scale or --fragments gives another
     if args.resume && args.out.join("config.json").exists() {
@@ -272,6 +285,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             }
             if args.points.is_none() {
                 net.points = prev.net.points;
+            }
+            if args.fps_pool.is_none() {
+                net.fps_pool = prev.net.fps_pool;
             }
             if args.image_scale.is_none() {
                 net.image_scale = prev.net.image_scale;

@@ -80,6 +80,17 @@ pub struct PoseNetConfig {
     /// before it).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub fragments: usize,
+    /// Farthest-point draws: with `fps_pool` = k ≥ 1, k·N pixels with depth are drawn at
+    /// random and ordered by farthest-point sampling in the image plane (from the draw's
+    /// first pixel), and the first N of that order are the cloud (k = 1: the plain
+    /// draw, reordered; k = 4: an even, blue-noise cover of the crop). Every point level
+    /// is a prefix of the cloud, so with the plain shuffled order (0, models made before
+    /// it) the deep levels (N/64, N/256: 8 and 2 points at N = 512) are a few random
+    /// pixels, and the point → pixel fusion hands every pixel of a deep RGB stage the
+    /// feature of one of them; in farthest-point order every prefix covers the crop
+    /// evenly.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub fps_pool: usize,
 }
 
 fn unit_scale() -> f64 {
@@ -153,6 +164,7 @@ impl PoseNetConfig {
             dense: false,
             head_scale: 1.0,
             fragments: 0,
+            fps_pool: 0,
         }
     }
 
@@ -216,6 +228,7 @@ impl PoseNetConfig {
             dense: false,
             head_scale: 1.0,
             fragments: 0,
+            fps_pool: 0,
         }
     }
 
@@ -242,6 +255,7 @@ impl PoseNetConfig {
             dense: false,
             head_scale: 1.0,
             fragments: 0,
+            fps_pool: 0,
         }
     }
 

@@ -396,6 +396,79 @@ pub fn pixel_grid(
     }
 }
 
+/// The cloud of a network: [`choose_pixels`] of `cfg.points` pixels, or with
+/// [`PoseNetConfig::fps_pool`] = k ≥ 1 the first `cfg.points` in farthest-point order of
+/// k times as many (fewer when the crop has fewer: then wrap-padded).
+pub fn choose_cloud(
+    cfg: &PoseNetConfig,
+    depth: &DepthMap,
+    other: Option<&DepthMap>,
+    rng: &mut impl Rng,
+) -> Option<Vec<usize>> {
+    let n = cfg.points;
+    if cfg.fps_pool == 0 {
+        return choose_pixels(depth, other, n, rng);
+    }
+    let mut pixels = choose_pixels(depth, other, n * cfg.fps_pool, rng)?;
+    // a wrap-padded draw repeats pixels: keep each once (in the draw's order)
+    let mut seen = std::collections::HashSet::new();
+    pixels.retain(|p| seen.insert(*p));
+    fps_order(&mut pixels, depth.size().width, n);
+    let m = pixels.len().min(n);
+    pixels.truncate(m);
+    for i in m..n {
+        pixels.push(pixels[i % m]);
+    }
+    Some(pixels)
+}
+
+/// Reorders pixel indices (row-major, `width` wide) by farthest-point sampling in the
+/// image plane: the first stays first, each next one is the pixel farthest from all
+/// before it (ties: the earliest), so that every prefix covers the set evenly. Repeated
+/// pixels (a wrap-padded draw) go last. Only the first `take` places are chosen (the
+/// rest keep no particular order): O(take · n); 1 M distance updates for 512 of 2,048.
+pub fn fps_order(pixels: &mut [usize], width: usize, take: usize) {
+    let n = pixels.len();
+    if n < 3 {
+        return;
+    }
+    let uv: Vec<(f32, f32)> = pixels
+        .iter()
+        .map(|&i| ((i % width) as f32, (i / width) as f32))
+        .collect();
+    let take = take.min(n);
+    let mut order = Vec::with_capacity(n);
+    let mut dist = vec![f32::INFINITY; n];
+    let mut taken = vec![false; n];
+    let mut cur = 0;
+    for _ in 0..take {
+        order.push(cur);
+        taken[cur] = true;
+        let (cu, cv) = uv[cur];
+        let mut best = usize::MAX;
+        let mut best_d = -1.0f32;
+        for j in 0..n {
+            if taken[j] {
+                continue;
+            }
+            let (du, dv) = (uv[j].0 - cu, uv[j].1 - cv);
+            let d = dist[j].min(du * du + dv * dv);
+            dist[j] = d;
+            if d > best_d {
+                best_d = d;
+                best = j;
+            }
+        }
+        if best == usize::MAX {
+            break;
+        }
+        cur = best;
+    }
+    order.extend((0..n).filter(|&j| !taken[j]));
+    let reordered: Vec<usize> = order.iter().map(|&j| pixels[j]).collect();
+    pixels.copy_from_slice(&reordered);
+}
+
 /// Draws `n` pixels among those with depth in `depth` (and in `other` when given):
 /// a seeded choice without replacement in shuffled order, wrap-padded when fewer are
 /// valid. `None` when fewer than [`MIN_VALID_PIXELS`] are.

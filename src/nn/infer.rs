@@ -415,7 +415,7 @@ impl Predictor {
         let ta = Instant::now();
         let mut cfg = self.info.net.clone();
         cfg.points = self.points;
-        let Some(pixels) = data::choose_pixels(&view.depth, None, cfg.points, rng) else {
+        let Some(pixels) = data::choose_cloud(&cfg, &view.depth, None, rng) else {
             return Vec::new();
         };
         let sample = data::build_sample(
@@ -525,7 +525,7 @@ impl Predictor {
             };
             let mut c = super::crop::crop(view, k, &[], &w, cc.size);
             c.keep_ball(d.centre, cc.radius * diam);
-            let Some(pixels) = data::choose_pixels(&c.view.depth, None, cfg.points, rng) else {
+            let Some(pixels) = data::choose_cloud(&cfg, &c.view.depth, None, rng) else {
                 continue;
             };
             let origin = d.centre.map(|x| x as f32);

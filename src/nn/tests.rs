@@ -1029,3 +1029,63 @@ fn the_medoid_of_several_estimates_is_the_one_nearest_the_others() {
     assert!(medoid(&[], &pts).is_none());
     assert_eq!(medoid(&a[2..], &pts).unwrap().pose.t.x, 100.0);
 }
+
+#[test]
+fn farthest_point_order_spreads_every_prefix_and_keeps_the_pixels() {
+    // pixels u = 0, 1, 2, 3, 9 on row 0 and (u, v) = (0, 4) of a 10-wide grid. From the
+    // first: (0, 4) and u = 9 are the farthest (squared 16 and 81) → 9; then the minimum
+    // squared distances to {0, 9} are 1, 4, 9 for u = 1, 2, 3 and 16 for (0, 4) → (0, 4);
+    // then u = 3 (min(9, 36, 25) = 9); then u = 1 and u = 2 tie at 1 → the earlier, 1.
+    let mut px = vec![0usize, 1, 2, 3, 9, 40];
+    data::fps_order(&mut px, 10, 6);
+    assert_eq!(px, vec![0, 9, 40, 3, 1, 2]);
+    // a wrap-padded draw: the repeats go last, the first pixel stays first
+    let mut px = vec![5usize, 0, 9, 5, 0];
+    data::fps_order(&mut px, 10, 5);
+    assert_eq!(px[0], 5);
+    let mut head = px[..3].to_vec();
+    head.sort();
+    assert_eq!(head, vec![0, 5, 9]);
+    let mut all = px.clone();
+    all.sort();
+    assert_eq!(all, vec![0, 0, 5, 5, 9]);
+    // the network's draw reorders only when its config asks
+    let (view, _, _) = frame();
+    let mut cfg = PoseNetConfig::tiny();
+    let draw = |cfg: &PoseNetConfig| {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        data::choose_cloud(cfg, &view.depth, None, &mut rng).unwrap()
+    };
+    let plain = draw(&cfg);
+    cfg.fps_pool = 1;
+    let fps = draw(&cfg);
+    assert_eq!(plain[0], fps[0]);
+    assert_ne!(plain, fps);
+    let (mut a, mut b) = (plain.clone(), fps.clone());
+    a.sort();
+    b.sort();
+    assert_eq!(a, b);
+    // a pool of 4·N: N distinct pixels, and the first 16 (a deep level) spread wider
+    // than the plain draw's first 16
+    cfg.fps_pool = 4;
+    let pooled = draw(&cfg);
+    assert_eq!(pooled.len(), cfg.points);
+    let mut d = pooled.clone();
+    d.sort();
+    d.dedup();
+    assert_eq!(d.len(), cfg.points);
+    let w = view.depth.size().width;
+    let min_gap = |px: &[usize]| {
+        let mut m = f64::INFINITY;
+        for (i, &p) in px.iter().enumerate() {
+            for &q in &px[..i] {
+                let du = (p % w) as f64 - (q % w) as f64;
+                let dv = (p / w) as f64 - (q / w) as f64;
+                m = m.min(du.hypot(dv));
+            }
+        }
+        m
+    };
+    assert!(min_gap(&pooled[..16]) > min_gap(&plain[..16]));
+}

@@ -293,12 +293,7 @@ fn make_item(
             [0.0f32; 3],
         ),
     };
-    let pixels = data::choose_pixels(
-        &view.depth,
-        other.as_ref().map(|o| &o.depth),
-        cfg.points,
-        &mut rng,
-    )?;
+    let pixels = data::choose_cloud(cfg, &view.depth, other.as_ref().map(|o| &o.depth), &mut rng)?;
     let mut v = view.into_owned();
     if tc.augment {
         v.image = data::augment(&v.image, &mut rng);
@@ -646,11 +641,12 @@ fn start_network(
         want.crop = prev.net.crop.clone();
         want.coord_head = prev.net.coord_head;
         want.fragments = prev.net.fragments;
+        want.fps_pool = prev.net.fps_pool;
         if prev.net != want || prev.objects != info.objects || prev.in_dim != info.in_dim {
             return Err(Error::invalid(
                 dir.join("config.json"),
                 "net",
-                "--init: a network of another architecture or object set (only the image scale, points, crop and new heads may differ)",
+                "--init: a network of another architecture or object set (only the image scale, points, point order, crop and new heads may differ)",
             ));
         }
         // heads the model lacks start as initialised
