@@ -707,11 +707,15 @@ fn optimizer_state_round_trips_through_a_checkpoint() {
         opt.step(5e-3, net, g)
     };
     // split: checkpoint after step 1; fresh: then forget the moments (the control)
+    // one initial record for every run: the parameters initialise lazily from Flex's
+    // global random generator, which the tests beside this one draw from too, so seeding
+    // it before each run does not give each run the same weights
+    let base = Device::flex();
+    base.seed(11);
+    let ad = base.clone().autodiff();
+    let init = PoseNet::new(&cfg, 10, 2, &ad).into_record();
     let run = |split: bool, fresh_moments: bool| -> Vec<f32> {
-        let base = Device::flex();
-        base.seed(11);
-        let ad = base.clone().autodiff();
-        let mut net = PoseNet::new(&cfg, 10, 2, &ad);
+        let mut net = PoseNet::new(&cfg, 10, 2, &ad).load_record(init.clone());
         let mut opt = AdamConfig::new().init();
         net = step(net, &mut opt, &ad);
         if split {
@@ -742,6 +746,14 @@ fn optimizer_state_round_trips_through_a_checkpoint() {
             .map(|(x, y)| (x - y).abs())
             .fold(0.0, f32::max)
     };
+    // and one thread: rayon's adaptive splitting (Flex's matmuls and reductions) may
+    // change the order of float sums with the machine's load, and Adam's normalised steps
+    // amplify a last-bit difference of a near-zero gradient
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let run = |split: bool, fresh_moments: bool| pool.install(|| run(split, fresh_moments));
     let straight = run(false, false);
     let resumed = run(true, false);
     assert!(
