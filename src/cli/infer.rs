@@ -66,6 +66,11 @@ pub struct Args {
     /// `eval` takes).
     #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=8))]
     candidates: u32,
+    /// With `--candidates K` and no `--refine`: of each object's K estimates keep the one
+    /// whose pose fits the frame's depth best (`ra6d refine`'s fit at its finest width:
+    /// inliers less free-space violations), without moving any pose.
+    #[arg(long, conflicts_with = "refine")]
+    verify: bool,
     /// Two-stage models: run the crop network K times on each localised object, each
     /// pass with its own draw of the crop's points, and keep the medoid of the K
     /// estimates (the one whose keypoints lie closest to where the others put them).
@@ -343,6 +348,30 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             r.estimates.clone()
         };
         Some((r, weight))
+    } else if args.verify && args.candidates > 1 {
+        // the fit of each estimate as it stands: no Gauss-Newton step, no search
+        let cfg = ra6d::refine::RefineConfig {
+            iterations: 0,
+            hypotheses: 0,
+            ..ra6d::refine::RefineConfig::default()
+        };
+        let bar = ui.progress();
+        let r = ra6d::refine::refine_estimates(
+            &ds,
+            &split,
+            pred.condition(),
+            false,
+            &rep.estimates,
+            &cfg,
+            &bar,
+        )?;
+        ui.info(format!(
+            "verify: {} estimates scored against the depth, {:.2} ms per object",
+            r.estimates.len(),
+            r.ms_per_object
+        ));
+        rep.estimates = best_fitting(&r.estimates, &r.fits);
+        None
     } else {
         None
     };
@@ -373,6 +402,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             _ => "keypoints",
         },
         "candidates": args.candidates,
+        "verify": args.verify && args.candidates > 1,
         "passes": pred.passes,
         "objects": pred.info.objects,
         "dehaze": pred.info.dehaze,

@@ -774,6 +774,34 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     let any = r["overall"]["recall_any_candidate"].as_f64().unwrap();
     assert!(any >= r["overall"]["recall"].as_f64().unwrap(), "{r}");
+    // verifying keeps one of each object's candidates, its pose unmoved
+    let all_rows = std::fs::read_to_string(&many).unwrap();
+    infer_many(&["--verify"]).expect_code(0);
+    let (n_verified, keys_verified) = rows(&many);
+    assert_eq!(
+        n_verified, keys_verified,
+        "one estimate per object and image"
+    );
+    assert_eq!(keys_verified, keys);
+    let pose_of = |line: &str| {
+        line.split(',')
+            .skip(4)
+            .take(2)
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let candidates: std::collections::HashSet<String> =
+        all_rows.lines().skip(1).map(pose_of).collect();
+    for line in std::fs::read_to_string(&many).unwrap().lines().skip(1) {
+        assert!(candidates.contains(&pose_of(line)), "moved: {line}");
+    }
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&many))).unwrap())
+            .unwrap();
+    assert_eq!(side["verify"], true, "{side}");
+    let o = infer_many(&["--verify", "--refine"]);
+    o.expect_code(2);
+    assert!(o.stderr.contains("verify"), "{}", o.stderr);
     infer_many(&["--refine", "--refine-hypotheses", "0"]).expect_code(0);
     let (n_refined, keys_refined) = rows(&many);
     assert_eq!(n_refined, keys_refined, "one estimate per object and image");
