@@ -66,9 +66,10 @@ pub struct Args {
     /// `eval` takes).
     #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=8))]
     candidates: u32,
-    /// With `--candidates K` and no `--refine`: of each object's K estimates keep the one
-    /// whose pose fits the frame's depth best (`ra6d refine`'s fit at its finest width:
-    /// inliers less free-space violations), without moving any pose.
+    /// With `--candidates K` (K ≥ 2) and no `--refine`: of each object's K estimates keep
+    /// the one whose pose fits the frame's depth best (`ra6d refine`'s fit at its finest
+    /// width: inliers less free-space violations), without moving any pose. The fitting
+    /// time is added to each image's time.
     #[arg(long, conflicts_with = "refine")]
     verify: bool,
     /// Two-stage models: run the crop network K times on each localised object, each
@@ -163,6 +164,9 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             anyhow::bail!("--candidates needs a two-stage model (with a localiser)");
         }
         pred.candidates = args.candidates as usize;
+    }
+    if args.verify && args.candidates < 2 {
+        anyhow::bail!("--verify chooses among localisations: give --candidates K with K >= 2");
     }
     if args.passes > 1 {
         if pred.localiser.is_none() {

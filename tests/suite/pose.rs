@@ -802,6 +802,16 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
     let o = infer_many(&["--verify", "--refine"]);
     o.expect_code(2);
     assert!(o.stderr.contains("verify"), "{}", o.stderr);
+    let o = ra6d(&[
+        "infer",
+        "--dataset",
+        s(d.path()),
+        "--model",
+        s(&m),
+        "--verify",
+    ]);
+    o.expect_code(2);
+    assert!(o.stderr.contains("--candidates"), "{}", o.stderr);
     infer_many(&["--refine", "--refine-hypotheses", "0"]).expect_code(0);
     let (n_refined, keys_refined) = rows(&many);
     assert_eq!(n_refined, keys_refined, "one estimate per object and image");
