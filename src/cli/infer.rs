@@ -79,6 +79,12 @@ pub struct Args {
     /// "Session 19"), at K times the crop network's time.
     #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
     passes: u32,
+    /// Two-stage models: N more zoom-ins after the first, each crop centred on the
+    /// previous estimate's voted centre instead of the localiser's (the teacher: +0.8
+    /// to +2.6 points with N = 1, docs/results.md "Session 24"), at N + 1 times the
+    /// crop network's time.
+    #[arg(long, value_name = "N", default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=4))]
+    recrop: u32,
     /// Output CSV.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -173,6 +179,12 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             anyhow::bail!("--passes needs a two-stage model (with a localiser)");
         }
         pred.passes = args.passes as usize;
+    }
+    if args.recrop > 0 {
+        if pred.localiser.is_none() {
+            anyhow::bail!("--recrop needs a two-stage model (with a localiser)");
+        }
+        pred.recrop = args.recrop as usize;
     }
     if args.oracle_centres {
         if pred.localiser.is_none() {
@@ -408,6 +420,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         "candidates": args.candidates,
         "verify": args.verify && args.candidates > 1,
         "passes": pred.passes,
+        "recrop": pred.recrop,
         "objects": pred.info.objects,
         "dehaze": pred.info.dehaze,
         "variant": {

@@ -122,6 +122,10 @@ pub struct Predictor {
     /// pass its own draw of the crop's points); of the passes' estimates the medoid is
     /// kept ([`Predictor::medoid`]). 1: one pass.
     pub passes: usize,
+    /// Two-stage models: after the crop network's first estimate of each object, this
+    /// many more zoom-ins, each a new crop around the previous estimate's voted centre
+    /// (the localiser's centre is the first crop's). 0: the localiser's crop alone.
+    pub recrop: usize,
     /// Fit the second stage's poses to the coordinate head's dense model-frame
     /// correspondences instead of the voted keypoints (models with `coord_head`).
     pub fit_coords: bool,
@@ -208,6 +212,7 @@ impl Predictor {
             oracle_centres: false,
             candidates: 1,
             passes: 1,
+            recrop: 0,
             fit_coords: false,
             fit_fragments: false,
             condition: None,
@@ -340,18 +345,50 @@ impl Predictor {
                 t.localise_ms = tl.elapsed().as_secs_f64() * 1e3 - td;
                 // second stage: a metric crop around each localised object
                 let view = self.view(&raw, &mut t)?;
-                let mut all: Vec<Vec<Detection>> = vec![Vec::new(); found.len()];
-                for _ in 0..self.passes.max(1) {
-                    let next = self.predict_crops(&view, &k, &found, &mut rng, &mut t);
-                    for (a, n) in all.iter_mut().zip(next) {
-                        a.extend(n);
-                    }
+                let mut found = found;
+                let mut dets = self.zoom_in(&view, &k, &found, &mut rng, &mut t);
+                for _ in 0..self.recrop {
+                    // the next crop around each estimate's voted centre (better than
+                    // its posed centre: 73.2 / 71.2 % against 71.1 / 69.9 on two
+                    // draws, teacher, dev seed); an object without an estimate keeps
+                    // none
+                    found = found
+                        .iter()
+                        .zip(&dets)
+                        .filter_map(|(f, d)| {
+                            let d = d.as_ref()?;
+                            let mut g = f.clone();
+                            g.centre = d.centre;
+                            Some(g)
+                        })
+                        .collect();
+                    dets = self.zoom_in(&view, &k, &found, &mut rng, &mut t);
                 }
-                all.iter().filter_map(|a| self.medoid(a)).collect()
+                dets.into_iter().flatten().collect()
             }
         };
         t.total_ms = t_all.elapsed().as_secs_f64() * 1e3;
         Ok((dets, t))
+    }
+
+    /// The crop network on a crop around each of `found`'s centres, `passes` times; of
+    /// each one's estimates the medoid.
+    fn zoom_in(
+        &self,
+        view: &data::View,
+        k: &crate::camera::Intrinsics,
+        found: &[Detection],
+        rng: &mut rand_chacha::ChaCha8Rng,
+        t: &mut StageTimes,
+    ) -> Vec<Option<Detection>> {
+        let mut all: Vec<Vec<Detection>> = vec![Vec::new(); found.len()];
+        for _ in 0..self.passes.max(1) {
+            let next = self.predict_crops(view, k, found, rng, t);
+            for (a, n) in all.iter_mut().zip(next) {
+                a.extend(n);
+            }
+        }
+        all.iter().map(|a| self.medoid(a)).collect()
     }
 
     /// [`medoid`] of one object's estimates, by its keypoints and centre.
@@ -953,13 +990,13 @@ pub fn vote(
         }
         t_vote += tv.elapsed().as_secs_f64() * 1e3;
         let tf = Instant::now();
-        // with the coordinate head: the rotation from its dense correspondences (a robust
-        // Kabsch), the translation that then fits the voted centre and keypoints best
-        // (the correspondences' own translation is further off); else Kabsch of the voted
-        // keypoints
-        let k = found.len() as f64;
-        let mean = |v: &[Vector3<f64>]| v.iter().sum::<Vector3<f64>>() / k;
-        let with_t = |r: Matrix3<f64>| (r, mean(&found) - r * mean(&model_pts));
+        // with the coordinate head: the pose of its dense correspondences (a robust
+        // Kabsch), translation included; else Kabsch of the voted keypoints. The voted
+        // centre and keypoints of a crop network stay where the crop's origin puts them
+        // (its offset heads learned the centre at the origin: an origin 0.15 d off moves
+        // them 0.15 d), while the model-frame coordinates follow the object; their
+        // translation took the teacher from 59.8 to 70.6 % with both stages
+        // (docs/results.md, "Session 24")
         // the fragment fit where this object has fragments, else the coordinate fit
         let frag = frag.filter(|_| objects.fragments.get(ci).is_some_and(|f| !f.is_empty()));
         let fitted = match (coord, frag) {
@@ -967,15 +1004,13 @@ pub fn vote(
                 let (m, c): (Vec<_>, Vec<_>) =
                     voters.iter().map(|&i| (off(co, i * 3), p(i))).unzip();
                 let floor = 0.02 * objects.diameters[ci];
-                robust_kabsch(&m, &c, floor).map(|(r, _, _)| with_t(r))
+                robust_kabsch(&m, &c, floor).map(|(r, t, _)| (r, t))
             }
             (Some(co), Some(fl)) => {
                 let pts: Vec<Vector3<f64>> = voters.iter().map(|&i| p(i)).collect();
-                // each hypothesis with its translation; the one the fragment head finds
-                // most likely
+                // the hypothesis the fragment head finds most likely
                 fragment_fit(co, fl, &voters, &pts, objects, cls).and_then(|hyps| {
                     hyps.into_iter()
-                        .map(with_t)
                         .map(|(r, t)| {
                             let ll = fragment_likelihood(fl, &voters, &pts, &r, &t, objects, cls);
                             (ll, r, t)
@@ -999,11 +1034,12 @@ pub fn vote(
     (dets, t_vote, t_fit)
 }
 
-/// The rotations the fragment fit weighs (`fragment_fit`): the robust Kabsch of the
+/// The poses the fragment fit weighs (`fragment_fit`): the robust Kabsch of the
 /// coordinate head's correspondences, RANSAC ([`ransac_kabsch`], threshold 0.1 d) of
 /// the same correspondences kept within their fragments' cells ([`snap_to_fragments`]),
-/// and each of the two turned by a half-turn about each model axis through the object's
-/// centre (the views a near-symmetric object confuses). `None` without a fit.
+/// and each of the two turned by a half-turn about each model axis through the model's
+/// origin (the views a near-symmetric object confuses), which keeps the translation.
+/// `None` without a fit.
 fn fragment_fit(
     coord: &[f32],
     frag_logp: &[f32],
@@ -1011,7 +1047,7 @@ fn fragment_fit(
     pts: &[Vector3<f64>],
     objects: &ObjectSet,
     cls: usize,
-) -> Option<Vec<Matrix3<f64>>> {
+) -> Option<Vec<(Matrix3<f64>, Vector3<f64>)>> {
     let nf = objects.fragments.get(cls - 1).map_or(0, Vec::len);
     if nf == 0 {
         return None;
@@ -1036,11 +1072,11 @@ fn fragment_fit(
     snap_to_fragments(&mut snapped, &logits, objects, cls);
     let snapped: Vec<Vector3<f64>> = (0..voters.len()).map(|i| at(&snapped, i)).collect();
     let mut base = Vec::new();
-    if let Some((r, _, _)) = robust_kabsch(&raw, pts, 0.02 * d) {
-        base.push(r);
+    if let Some((r, t, _)) = robust_kabsch(&raw, pts, 0.02 * d) {
+        base.push((r, t));
     }
-    if let Some((r, _, _)) = ransac_kabsch(&snapped, pts, 0.1 * d, 256) {
-        base.push(r);
+    if let Some((r, t, _)) = ransac_kabsch(&snapped, pts, 0.1 * d, 256) {
+        base.push((r, t));
     }
     if base.is_empty() {
         return None;
@@ -1053,7 +1089,7 @@ fn fragment_fit(
     ];
     Some(
         base.iter()
-            .flat_map(|r| turns.iter().map(move |h| r * h))
+            .flat_map(|(r, t)| turns.iter().map(move |h| (r * h, *t)))
             .collect(),
     )
 }

@@ -480,6 +480,67 @@ fn voting_on_exact_offsets_recovers_the_pose() {
     );
 }
 
+/// A crop network whose offset heads put the centre and keypoints at the crop's origin
+/// (what the shipped ones learned) and whose coordinate head is right: the coordinate
+/// fit's translation is the object's, 40 mm from the origin, not the origin's; the
+/// keypoint fit's is the origin's.
+#[test]
+fn the_coordinate_fit_takes_its_translation_from_the_correspondences_not_the_origin() {
+    use super::infer::vote;
+    use super::voting::MeanShiftConfig;
+    let cfg = PoseNetConfig::tiny();
+    let (view, fr, k, r, t, px) = posed_frame(cfg.points);
+    // the crop's origin 40 mm to the side of the object's centre
+    let o = [
+        (t.x / 1000.0 + 0.04) as f32,
+        (t.y / 1000.0) as f32,
+        (t.z / 1000.0) as f32,
+    ];
+    let s = data::build_sample(&cfg, &view, &k, &px, &fr.labels, false, o);
+    let tg = data::targets(&s, &fr, &objects());
+    let label: Vec<usize> = s.labels.iter().map(|&l| usize::from(l)).collect();
+    let objs = objects();
+    let n_kp = objs.keypoints[0].len();
+    // offsets to the origin (the centre) and to the keypoints posed about it
+    let mut ctr = vec![0f32; s.xyz.len() * 3];
+    let mut kp = vec![0f32; s.xyz.len() * 3 * n_kp];
+    for (i, q) in s.xyz.iter().enumerate() {
+        for d in 0..3 {
+            ctr[i * 3 + d] = -q[d];
+        }
+        for (j, m) in objs.keypoints[0].iter().enumerate() {
+            let rm = r * Vector3::new(m[0], m[1], m[2]);
+            for d in 0..3 {
+                kp[(i * n_kp + j) * 3 + d] = rm[d] as f32 - q[d];
+            }
+        }
+    }
+    let fit = |coord: Option<&[f32]>| {
+        let (d, _, _) = vote(
+            &s.xyz,
+            &label,
+            &kp,
+            &ctr,
+            coord,
+            None,
+            &objs,
+            &MeanShiftConfig::default(),
+            10,
+            Some(1),
+            o,
+        );
+        assert_eq!(d.len(), 1);
+        d[0].pose.t
+    };
+    let with_coords = fit(Some(&tg.coord));
+    assert!((with_coords - t).abs().max() < 0.05, "t {with_coords}");
+    let keypoints = fit(None);
+    assert!(
+        (keypoints.x - (t.x + 40.0)).abs() < 0.5,
+        "the keypoint fit follows the origin: t {keypoints}"
+    );
+}
+
 #[test]
 fn a_widened_teacher_trains_as_a_student_and_starts_equal() {
     use burn::optim::{AdamConfig, GradientsParams};

@@ -746,6 +746,45 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         }
     };
     refused("--passes");
+    // a second zoom-in keeps one estimate per object, at most one per localisation
+    // that gave one; the sidecar says so; a whole-frame model and 5 are refused
+    let again = d.path().join("p/recrop.csv");
+    let o = ra6d(&[
+        "infer",
+        "--dataset",
+        s(d.path()),
+        "--model",
+        s(&m),
+        "--out",
+        s(&again),
+        "--recrop",
+        "1",
+        "--jobs",
+        "1",
+    ]);
+    o.expect_code(0);
+    let (nr, keysr) = rows(&again);
+    assert!(
+        nr == keysr && nr <= one,
+        "{nr} rows, {keysr} objects, {one} before"
+    );
+    let sider: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&again))).unwrap())
+            .unwrap();
+    assert_eq!(sider["recrop"], 1);
+    for (model, k) in [(&loc, "1"), (&m, "5")] {
+        let o = ra6d(&[
+            "infer",
+            "--dataset",
+            s(d.path()),
+            "--model",
+            s(model),
+            "--recrop",
+            k,
+        ]);
+        o.expect_code(2);
+        assert!(o.stderr.contains("recrop"), "{}", o.stderr);
+    }
     let many = d.path().join("p/many.csv");
     let infer_many = |extra: &[&str]| {
         let mut a = vec![
