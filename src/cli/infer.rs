@@ -61,17 +61,22 @@ pub struct Args {
     refine_hypotheses: usize,
     /// Two-stage models: up to K localisations of each object per frame (the localiser's
     /// centre votes' K strongest modes, at least half a diameter apart), each its own
-    /// crop and estimate. With `--refine`, the one that fits the depth best is kept;
-    /// without, all K are written (the localiser's best has the highest score, which
-    /// `eval` takes).
-    #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=8))]
-    candidates: u32,
-    /// With `--candidates K` (K ≥ 2) and no `--refine`: of each object's K estimates keep
-    /// the one whose pose fits the frame's depth best (`ra6d refine`'s fit at its finest
-    /// width: inliers less free-space violations), without moving any pose. The fitting
-    /// time is added to each image's time.
-    #[arg(long, conflicts_with = "refine")]
+    /// crop and estimate, of which the one that fits the depth best is kept (see
+    /// `--verify`; with `--refine`, the best after refinement). Default 4 for two-stage
+    /// models (the teacher: +2.3 to +4.0 points on four seeds, at ~1.5× the time;
+    /// docs/results.md "Session 25"), 1 otherwise.
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u32).range(1..=8))]
+    candidates: Option<u32>,
+    /// With K ≥ 2 candidates and no `--refine` (the default for two-stage models): of
+    /// each object's K estimates keep the one whose pose fits the frame's depth best
+    /// (`ra6d refine`'s fit at its finest width: inliers less free-space violations),
+    /// without moving any pose. The fitting time is added to each image's time.
+    #[arg(long, conflicts_with_all = ["refine", "all_candidates"])]
     verify: bool,
+    /// With K ≥ 2 candidates: write every candidate's estimate instead of verifying them
+    /// (the localiser's best has the highest score, which `eval` takes).
+    #[arg(long, conflicts_with = "refine")]
+    all_candidates: bool,
     /// Two-stage models: run the crop network K times on each localised object, each
     /// pass with its own draw of the crop's points, and keep the medoid of the K
     /// estimates (the one whose keypoints lie closest to where the others put them).
@@ -85,6 +90,11 @@ pub struct Args {
     /// crop network's time.
     #[arg(long, value_name = "N", default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=4))]
     recrop: u32,
+    /// Two-stage models: leave out the colour check, which settles the half-turns that
+    /// leave an object's shape alike (the globe valve about its stem) by the frame's
+    /// colours against the mesh's vertex colours (docs/results.md, "Session 25").
+    #[arg(long)]
+    no_colour_check: bool,
     /// Output CSV.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -147,6 +157,9 @@ fn model_name(dir: &Path) -> String {
         .unwrap_or_else(|| "model".into())
 }
 
+/// Localisations per object of a two-stage model unless `--candidates` says otherwise.
+const DEFAULT_CANDIDATES: u32 = 4;
+
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let (ds, scene) = match (&args.scene, &args.dataset) {
         (Some(s), _) => {
@@ -165,15 +178,20 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
     if let Some(n) = args.points {
         pred.set_points(n)?;
     }
-    if args.candidates > 1 {
-        if pred.localiser.is_none() {
-            anyhow::bail!("--candidates needs a two-stage model (with a localiser)");
+    let candidates = match args.candidates {
+        Some(k) if k > 1 && pred.localiser.is_none() => {
+            anyhow::bail!("--candidates needs a two-stage model (with a localiser)")
         }
-        pred.candidates = args.candidates as usize;
-    }
-    if args.verify && args.candidates < 2 {
+        Some(k) => k,
+        None if pred.localiser.is_some() => DEFAULT_CANDIDATES,
+        None => 1,
+    };
+    pred.candidates = candidates as usize;
+    if args.verify && candidates < 2 {
         anyhow::bail!("--verify chooses among localisations: give --candidates K with K >= 2");
     }
+    // verification is the default wherever there is a choice and no refinement
+    let verify = candidates > 1 && !args.refine && !args.all_candidates;
     if args.passes > 1 {
         if pred.localiser.is_none() {
             anyhow::bail!("--passes needs a two-stage model (with a localiser)");
@@ -186,6 +204,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         }
         pred.recrop = args.recrop as usize;
     }
+    pred.colour_check = !args.no_colour_check;
     if args.oracle_centres {
         if pred.localiser.is_none() {
             anyhow::bail!("--oracle-centres needs a two-stage model (with a localiser)");
@@ -358,26 +377,40 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
                 ""
             }
         ));
-        rep.estimates = if args.candidates > 1 {
+        rep.estimates = if candidates > 1 {
             best_fitting(&r.estimates, &r.fits)
         } else {
             r.estimates.clone()
         };
         Some((r, weight))
-    } else if args.verify && args.candidates > 1 {
+    } else if verify {
         // the fit of each estimate as it stands: no Gauss-Newton step, no search
         let cfg = ra6d::refine::RefineConfig {
             iterations: 0,
             hypotheses: 0,
             ..ra6d::refine::RefineConfig::default()
         };
+        // objects without a mesh (or a models_info entry) cannot be fitted: their
+        // localiser's best candidate is kept
+        let info = ra6d::dataset::bop::read_models_info(&ds.models_info_path()).unwrap_or_default();
+        let (fit_these, others): (Vec<_>, Vec<_>) = rep
+            .estimates
+            .iter()
+            .cloned()
+            .partition(|e| info.contains_key(&e.obj_id) && ds.mesh_path(e.obj_id).exists());
+        if !others.is_empty() {
+            let ids: std::collections::BTreeSet<u32> = others.iter().map(|e| e.obj_id).collect();
+            ui.info(format!(
+                "verify: no mesh or models_info entry for object(s) {ids:?}: their localiser's best candidate is kept"
+            ));
+        }
         let bar = ui.progress();
         let r = ra6d::refine::refine_estimates(
             &ds,
             &split,
             pred.condition(),
             false,
-            &rep.estimates,
+            &fit_these,
             &cfg,
             &bar,
         )?;
@@ -386,7 +419,13 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             r.estimates.len(),
             r.ms_per_object
         ));
-        rep.estimates = best_fitting(&r.estimates, &r.fits);
+        let mut all = r.estimates.clone();
+        let mut fits = r.fits.clone();
+        fits.extend(others.iter().map(|_| None));
+        all.extend(others);
+        rep.estimates = best_fitting(&all, &fits);
+        rep.estimates
+            .sort_by_key(|e| (e.scene_id, e.im_id, e.obj_id));
         None
     } else {
         None
@@ -417,10 +456,11 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             (true, false) => "coords",
             _ => "keypoints",
         },
-        "candidates": args.candidates,
-        "verify": args.verify && args.candidates > 1,
+        "candidates": candidates,
+        "verify": verify,
         "passes": pred.passes,
         "recrop": pred.recrop,
+        "colour_check": pred.colour_check && pred.localiser.is_some(),
         "objects": pred.info.objects,
         "dehaze": pred.info.dehaze,
         "variant": {
@@ -486,7 +526,8 @@ fn best_fitting(
         let better = match (&fits[i], &fits[*slot]) {
             (Some(a), Some(b)) => a.better_than(b),
             (Some(_), None) => true,
-            _ => false,
+            (None, None) => e.score > estimates[*slot].score,
+            (None, Some(_)) => false,
         };
         if better {
             *slot = i;

@@ -40,6 +40,189 @@ pub struct ObjectSet {
     /// of its mesh's vertices ([`ObjectSet::with_fragments`]); empty for a network
     /// without the fragment head.
     pub fragments: Vec<Vec<[f64; 3]>>,
+    /// Each object's coloured surface (its mesh's vertices and their colours), loaded
+    /// with the fragments where the mesh has colours: what [`ColouredSurface::agreement`]
+    /// compares an image's colours with. Empty, or `None` for an object, otherwise.
+    pub surfaces: Vec<Option<std::sync::Arc<ColouredSurface>>>,
+}
+
+/// A mesh's vertices (m, model frame) with their colours, smoothed over a twentieth of
+/// the diameter (in [0, 1]), a KD-tree over them, and the half-turns about the model axes
+/// that leave its shape alike (what only colour can tell apart).
+pub struct ColouredSurface {
+    vertices: Vec<[f32; 3]>,
+    colours: Vec<[f32; 3]>,
+    tree: kiddo::immutable::float::kdtree::ImmutableKdTree<f32, u32, 3, 32>,
+    alike: Vec<nalgebra::Matrix3<f64>>,
+}
+
+impl std::fmt::Debug for ColouredSurface {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ColouredSurface")
+            .field("vertices", &self.vertices.len())
+            .field("alike", &self.alike.len())
+            .finish()
+    }
+}
+
+impl PartialEq for ColouredSurface {
+    fn eq(&self, o: &Self) -> bool {
+        self.vertices == o.vertices && self.colours == o.colours
+    }
+}
+
+/// A half-turn about a model axis leaves a shape "alike" when its turned vertices lie
+/// within this share of the diameter of the surface on average (the globe valve about
+/// its stem: 0.004; the other built-in objects' turns: ≥ 0.05).
+const ALIKE: f64 = 0.02;
+
+type Tree3 = kiddo::immutable::float::kdtree::ImmutableKdTree<f32, u32, 3, 32>;
+
+impl ColouredSurface {
+    /// The surface of a mesh in mm with vertex colours, `diameter` in m; `None` without
+    /// colours or vertices.
+    pub fn of_mesh(mesh: &crate::geometry::Mesh, diameter: f64) -> Option<Self> {
+        let cols = mesh.colors.as_ref()?;
+        if mesh.vertices.is_empty() || cols.len() != mesh.vertices.len() {
+            return None;
+        }
+        let vertices: Vec<[f32; 3]> = mesh
+            .vertices
+            .iter()
+            .map(|p| [p.x, p.y, p.z].map(|v| (v / 1000.0) as f32))
+            .collect();
+        let tree = Tree3::new_from_slice(&vertices);
+        let r2 = (0.05 * diameter).powi(2) as f32;
+        let colours = vertices
+            .iter()
+            .map(|q| {
+                let near = tree.within_unsorted::<kiddo::SquaredEuclidean>(q, r2);
+                let mut m = [0.0f32; 3];
+                for nb in &near {
+                    let c = cols[nb.item as usize];
+                    for k in 0..3 {
+                        m[k] += f32::from(c[k]) / 255.0;
+                    }
+                }
+                m.map(|x| x / near.len().max(1) as f32)
+            })
+            .collect();
+        let alike = (0..3)
+            .map(|k| {
+                let mut d = nalgebra::Vector3::repeat(-1.0);
+                d[k] = 1.0;
+                nalgebra::Matrix3::from_diagonal(&d)
+            })
+            .filter(|h| {
+                let mean: f64 = vertices
+                    .iter()
+                    .map(|v| {
+                        let q = [0, 1, 2].map(|k| (h[(k, k)] as f32) * v[k]);
+                        f64::from(tree.nearest_one::<kiddo::SquaredEuclidean>(&q).distance).sqrt()
+                    })
+                    .sum::<f64>()
+                    / vertices.len() as f64;
+                mean < ALIKE * diameter
+            })
+            .collect();
+        Some(ColouredSurface {
+            vertices,
+            colours,
+            tree,
+            alike,
+        })
+    }
+
+    /// The half-turns (model frame) that leave the shape alike.
+    pub fn alike_turns(&self) -> &[nalgebra::Matrix3<f64>] {
+        &self.alike
+    }
+
+    /// The nearest vertex's colour and distance (m) to the camera-frame point `p` (m) at
+    /// pose (r, t).
+    fn colour_at(
+        &self,
+        p: &nalgebra::Vector3<f64>,
+        r: &nalgebra::Matrix3<f64>,
+        t: &nalgebra::Vector3<f64>,
+    ) -> ([f32; 3], f64) {
+        let m = r.transpose() * (p - t);
+        let q = [m.x as f32, m.y as f32, m.z as f32];
+        let nn = self.tree.nearest_one::<kiddo::SquaredEuclidean>(&q);
+        (
+            self.colours[nn.item as usize],
+            f64::from(nn.distance).sqrt(),
+        )
+    }
+
+    /// Which of two poses `a` and `b` (R, t in m) explains observed colours better, judged
+    /// where they disagree: of the points (m, camera frame) within `tol` (m) of the
+    /// surface at both poses whose model colours differ by more than `threshold` (L1 over
+    /// the channels, in [0, 1]), the correlation (pooled over centred channels) of the
+    /// observed colours with `a`'s minus that with `b`'s; 0 with fewer than 8 such points.
+    /// Invariant to a gain common to the channels and an offset per channel (lighting; a
+    /// uniform medium's airlight and transmission).
+    pub fn contrast(
+        &self,
+        pts: &[nalgebra::Vector3<f64>],
+        observed: &[[f32; 3]],
+        a: (&nalgebra::Matrix3<f64>, &nalgebra::Vector3<f64>),
+        b: (&nalgebra::Matrix3<f64>, &nalgebra::Vector3<f64>),
+        threshold: f64,
+        tol: f64,
+    ) -> f64 {
+        let mut obs = Vec::new();
+        let (mut ca, mut cb) = (Vec::new(), Vec::new());
+        for (p, o) in pts.iter().zip(observed) {
+            let (x, dx) = self.colour_at(p, a.0, a.1);
+            if dx >= tol {
+                continue;
+            }
+            let (y, dy) = self.colour_at(p, b.0, b.1);
+            let l1: f64 = (0..3).map(|k| f64::from((x[k] - y[k]).abs())).sum();
+            if dy < tol && l1 > threshold {
+                obs.push(*o);
+                ca.push(x);
+                cb.push(y);
+            }
+        }
+        if obs.len() < 8 {
+            return 0.0;
+        }
+        correlation(&obs, &ca) - correlation(&obs, &cb)
+    }
+}
+
+/// The correlation of two colour lists, each channel centred on its mean and the three
+/// pooled (in [−1, 1]; 0 where either has no contrast).
+fn correlation(observed: &[[f32; 3]], model: &[[f32; 3]]) -> f64 {
+    let n = observed.len().min(model.len());
+    if n == 0 {
+        return 0.0;
+    }
+    let mean = |v: &[[f32; 3]]| {
+        let mut m = [0.0f64; 3];
+        for c in v {
+            for k in 0..3 {
+                m[k] += f64::from(c[k]);
+            }
+        }
+        m.map(|x| x / v.len() as f64)
+    };
+    let (mo, mm) = (mean(&observed[..n]), mean(&model[..n]));
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (o, m) in observed[..n].iter().zip(&model[..n]) {
+        for k in 0..3 {
+            let (x, y) = (f64::from(o[k]) - mo[k], f64::from(m[k]) - mm[k]);
+            sxy += x * y;
+            sxx += x * x;
+            syy += y * y;
+        }
+    }
+    if sxx <= 1e-12 || syy <= 1e-12 {
+        return 0.0;
+    }
+    sxy / (sxx * syy).sqrt()
 }
 
 impl ObjectSet {
@@ -100,6 +283,7 @@ impl ObjectSet {
             centres,
             diameters,
             fragments: Vec::new(),
+            surfaces: Vec::new(),
         })
     }
 
@@ -112,15 +296,20 @@ impl ObjectSet {
             return Ok(self);
         }
         self.fragments = Vec::with_capacity(self.ids.len());
+        self.surfaces = Vec::with_capacity(self.ids.len());
         for &id in &self.ids {
             let path = ds.mesh_path(id);
             if !path.exists() {
                 // a dataset without this object's mesh: no fragments for it (its poses
                 // fall back to the coordinate fit)
                 self.fragments.push(Vec::new());
+                self.surfaces.push(None);
                 continue;
             }
             let mesh = crate::io::mesh::load_mesh(&path)?;
+            let diameter = self.diameters[self.surfaces.len()];
+            self.surfaces
+                .push(ColouredSurface::of_mesh(&mesh, diameter).map(std::sync::Arc::new));
             let c: Vec<[f64; 3]> = mesh
                 .farthest_point_keypoints(n)
                 .iter()

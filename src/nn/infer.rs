@@ -1,7 +1,7 @@
 //! `ra6d infer`: dehaze → AGP in memory → network → per object MeanShift voting and the
 //! Kabsch fit → BOP estimates, with per-stage timings.
 
-use super::data::{self, ObjectSet};
+use super::data::{self, ColouredSurface, ObjectSet};
 use super::model::{self, ModelInfo};
 use super::net::PoseNet;
 use super::voting::{kabsch, mean_shift, ransac_kabsch, robust_kabsch, MeanShiftConfig};
@@ -126,6 +126,9 @@ pub struct Predictor {
     /// many more zoom-ins, each a new crop around the previous estimate's voted centre
     /// (the localiser's centre is the first crop's). 0: the localiser's crop alone.
     pub recrop: usize,
+    /// Two-stage models: settle the half-turns that leave an object's shape alike by its
+    /// colours (`Predictor::check_colours`; `ra6d infer --no-colour-check` turns it off).
+    pub colour_check: bool,
     /// Fit the second stage's poses to the coordinate head's dense model-frame
     /// correspondences instead of the voted keypoints (models with `coord_head`).
     pub fit_coords: bool,
@@ -213,6 +216,7 @@ impl Predictor {
             candidates: 1,
             passes: 1,
             recrop: 0,
+            colour_check: true,
             fit_coords: false,
             fit_fragments: false,
             condition: None,
@@ -346,7 +350,7 @@ impl Predictor {
                 // second stage: a metric crop around each localised object
                 let view = self.view(&raw, &mut t)?;
                 let mut found = found;
-                let mut dets = self.zoom_in(&view, &k, &found, &mut rng, &mut t);
+                let mut dets = self.zoom_in(&view, &raw.rgb, &k, &found, &mut rng, &mut t);
                 for _ in 0..self.recrop {
                     // the next crop around each estimate's voted centre (better than
                     // its posed centre: 73.2 / 71.2 % against 71.1 / 69.9 on two
@@ -362,7 +366,7 @@ impl Predictor {
                             Some(g)
                         })
                         .collect();
-                    dets = self.zoom_in(&view, &k, &found, &mut rng, &mut t);
+                    dets = self.zoom_in(&view, &raw.rgb, &k, &found, &mut rng, &mut t);
                 }
                 dets.into_iter().flatten().collect()
             }
@@ -372,10 +376,11 @@ impl Predictor {
     }
 
     /// The crop network on a crop around each of `found`'s centres, `passes` times; of
-    /// each one's estimates the medoid.
+    /// each one's estimates the medoid. `rgb`: the frame's full-resolution colours.
     fn zoom_in(
         &self,
         view: &data::View,
+        rgb: &RgbImage,
         k: &crate::camera::Intrinsics,
         found: &[Detection],
         rng: &mut rand_chacha::ChaCha8Rng,
@@ -383,7 +388,7 @@ impl Predictor {
     ) -> Vec<Option<Detection>> {
         let mut all: Vec<Vec<Detection>> = vec![Vec::new(); found.len()];
         for _ in 0..self.passes.max(1) {
-            let next = self.predict_crops(view, k, found, rng, t);
+            let next = self.predict_crops(view, rgb, k, found, rng, t);
             for (a, n) in all.iter_mut().zip(next) {
                 a.extend(n);
             }
@@ -539,6 +544,7 @@ impl Predictor {
     fn predict_crops(
         &self,
         view: &data::View,
+        rgb: &RgbImage,
         k: &crate::camera::Intrinsics,
         found: &[Detection],
         rng: &mut rand_chacha::ChaCha8Rng,
@@ -575,14 +581,14 @@ impl Predictor {
                 self.info.in_dim == 10,
                 origin,
             );
-            samples.push((i, cls, d.score, s));
+            samples.push((i, cls, d.score, s, w));
         }
         t.agp_ms += ta.elapsed().as_secs_f64() * 1e3;
         if samples.is_empty() {
             return dets;
         }
         let tn = Instant::now();
-        let refs: Vec<&data::Sample> = samples.iter().map(|(_, _, _, s)| s).collect();
+        let refs: Vec<&data::Sample> = samples.iter().map(|(_, _, _, s, _)| s).collect();
         let out = self.net.forward(&data::batch(&refs, &self.dev));
         let seg = to_vec(out.seg);
         let kp = to_vec(out.kp);
@@ -597,7 +603,7 @@ impl Predictor {
         let n = cfg.points;
         let nf = cfg.fragments;
         let n_kp = self.objects.keypoints.first().map_or(0, Vec::len);
-        for (b, (i, cls, loc_score, s)) in samples.iter().enumerate() {
+        for (b, (i, cls, loc_score, s, w)) in samples.iter().enumerate() {
             let label = argmax_rows(&seg[b * n * classes..(b + 1) * n * classes], classes);
             let (found, voting, fit) = vote(
                 &s.xyz,
@@ -614,14 +620,95 @@ impl Predictor {
             );
             t.voting_ms += voting;
             t.fit_ms += fit;
+            let tc = Instant::now();
             // one object per crop: the crop's inlier share, times the localiser's
             dets[*i] = found.into_iter().next().map(|mut d| {
                 d.score *= loc_score.max(1e-6).sqrt();
+                if self.colour_check {
+                    self.check_colours(&mut d, *cls, view, rgb, k, w);
+                }
                 d
             });
+            t.fit_ms += tc.elapsed().as_secs_f64() * 1e3;
         }
         dets
     }
+}
+
+impl Predictor {
+    /// [`colour_turn`] for one estimate of class `cls` from the crop in window `w`.
+    fn check_colours(
+        &self,
+        d: &mut Detection,
+        cls: usize,
+        view: &data::View,
+        rgb: &RgbImage,
+        k: &crate::camera::Intrinsics,
+        w: &super::crop::Window,
+    ) {
+        let Some(surf) = self.objects.surfaces.get(cls - 1).and_then(Option::as_ref) else {
+            return;
+        };
+        let centre = self.objects.posed_centre(cls, &d.pose);
+        let diam = self.objects.diameters[cls - 1];
+        d.pose.r = colour_turn(surf, &d.pose, &centre, diam, &view.depth, rgb, k, w);
+    }
+}
+
+/// The colour check: of an estimate (`pose`, t in mm) and its half-turns that leave the
+/// object's shape alike ([`ColouredSurface::alike_turns`]: depth and shape cannot tell
+/// them apart, and the network confuses them — the globe valve turned about its stem,
+/// 40 % of its raw estimates on the dev seed), the rotation the frame's colours prefer
+/// by a margin: [`ColouredSurface::contrast`] on every second full-resolution pixel of
+/// window `w` (`depth`, `rgb`, intrinsics `k`) within 0.6 d of the estimate's centre
+/// (`centre`, m), points within 0.03 d of the surface, colours differing by > 0.1 (L1),
+/// margin 0.1. The teacher on the dev seed: globe valve 57.7 → 72.5 % (docs/results.md,
+/// "Session 25").
+#[allow(clippy::too_many_arguments)]
+pub fn colour_turn(
+    surf: &ColouredSurface,
+    pose: &Pose,
+    centre: &Vector3<f64>,
+    diam: f64,
+    depth: &crate::image::DepthMap,
+    rgb: &RgbImage,
+    k: &crate::camera::Intrinsics,
+    w: &super::crop::Window,
+) -> Matrix3<f64> {
+    if surf.alike_turns().is_empty() {
+        return pose.r;
+    }
+    let full = depth.size();
+    let (mut pts, mut seen) = (Vec::new(), Vec::new());
+    for y in (0..w.side).step_by(2) {
+        for x in (0..w.side).step_by(2) {
+            let (u, v) = (w.u0 + x as i64, w.v0 + y as i64);
+            if u < 0 || v < 0 || u as usize >= full.width || v as usize >= full.height {
+                continue;
+            }
+            let (u, v) = (u as usize, v as usize);
+            let Some(z) = depth.mm(u, v) else {
+                continue;
+            };
+            let p = k.back_project(u as f64, v as f64, z / 1000.0).coords;
+            if (p - centre).norm() > 0.6 * diam {
+                continue;
+            }
+            let c = rgb.pixel(u, v);
+            pts.push(p);
+            seen.push([0, 1, 2].map(|i| f32::from(c[i]) / 255.0));
+        }
+    }
+    let (r, t) = (pose.r, pose.t / 1000.0);
+    let mut best = (r, 0.1);
+    for h in surf.alike_turns() {
+        let rb = r * h;
+        let c = surf.contrast(&pts, &seen, (&rb, &t), (&r, &t), 0.1, 0.03 * diam);
+        if c > best.1 {
+            best = (rb, c);
+        }
+    }
+    best.0
 }
 
 /// What the two stages did on the instances of some frames, against the ground truth

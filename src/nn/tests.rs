@@ -66,6 +66,7 @@ fn objects() -> ObjectSet {
         centres: vec![[0.0, 0.0, 0.0]],
         diameters: vec![0.1],
         fragments: Vec::new(),
+        surfaces: Vec::new(),
     }
 }
 
@@ -683,6 +684,7 @@ fn ground_truth_labels_and_noisy_offsets_vote_to_99_percent() {
             centres: vec![m(&c)],
             diameters: vec![a.mesh.diameter() / 1000.0],
             fragments: Vec::new(),
+            surfaces: Vec::new(),
         };
         let points = crate::metrics::ModelPoints::new(a.mesh.vertices.clone());
         let metric = if a.symmetric {
@@ -1161,4 +1163,114 @@ fn farthest_point_order_spreads_every_prefix_and_keeps_the_pixels() {
         m
     };
     assert!(min_gap(&pooled[..16]) > min_gap(&plain[..16]));
+}
+
+/// A box 100 × 60 × 40 mm (centred on the origin) sampled on its faces every mm, red
+/// where x > 20 mm and y > 0 (which no half-turn keeps) and grey elsewhere; with
+/// `bump`, a 40 mm cube more on its +x +y corner (which breaks every half-turn).
+fn two_tone_box(bump: bool) -> crate::geometry::Mesh {
+    let mut vertices = Vec::new();
+    let mut face = |half: [f64; 3], off: [f64; 3]| {
+        for axis in 0..3 {
+            for sign in [-1.0, 1.0] {
+                let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
+                let (na, nb) = ((2.0 * half[a]) as i64, (2.0 * half[b]) as i64);
+                for i in 0..=na {
+                    for j in 0..=nb {
+                        let mut p = [0.0; 3];
+                        p[axis] = sign * half[axis];
+                        p[a] = -half[a] + i as f64;
+                        p[b] = -half[b] + j as f64;
+                        vertices.push(nalgebra::Point3::new(
+                            p[0] + off[0],
+                            p[1] + off[1],
+                            p[2] + off[2],
+                        ));
+                    }
+                }
+            }
+        }
+    };
+    face([50.0, 30.0, 20.0], [0.0; 3]);
+    if bump {
+        face([20.0, 20.0, 20.0], [40.0, 30.0, 0.0]);
+    }
+    let colors = vertices
+        .iter()
+        .map(|p| {
+            if p.x > 20.0 && p.y > 0.0 {
+                [200, 30, 30]
+            } else {
+                [90, 90, 90]
+            }
+        })
+        .collect();
+    crate::geometry::Mesh {
+        vertices,
+        faces: Vec::new(),
+        colors: Some(colors),
+        normals: None,
+    }
+}
+
+#[test]
+fn a_shape_is_alike_under_the_half_turns_that_map_it_onto_itself() {
+    let d = 0.123;
+    let plain = data::ColouredSurface::of_mesh(&two_tone_box(false), d).unwrap();
+    // a box maps onto itself under each half-turn about its axes
+    assert_eq!(plain.alike_turns().len(), 3);
+    let bumped = data::ColouredSurface::of_mesh(&two_tone_box(true), d).unwrap();
+    assert!(bumped.alike_turns().is_empty());
+}
+
+#[test]
+fn the_colour_check_turns_an_estimate_half_round_where_only_colour_tells() {
+    use super::crop::Window;
+    let mesh = two_tone_box(false);
+    let diam = 0.123;
+    let surf = data::ColouredSurface::of_mesh(&mesh, diam).unwrap();
+    let k = Intrinsics::new(500.0, 500.0, 80.0, 80.0);
+    let truth = Pose::new(
+        nalgebra::Rotation3::from_euler_angles(0.5, 0.35, 0.2).into_inner(),
+        Vector3::new(0.0, 0.0, 500.0),
+    );
+    // the frame: the box's vertices splatted with a z-buffer (mm), under a haze-like
+    // change of colour (gain 0.5, offset 100) that the check must not mind
+    let size = ImageSize::new(160, 160);
+    let mut depth = Image::<u16, 1>::new(size);
+    let mut rgb = RgbImage::new(size);
+    let cols = mesh.colors.as_ref().unwrap();
+    for (v, c) in mesh.vertices.iter().zip(cols) {
+        let p = truth.r * v.coords + truth.t;
+        let (u, w) = (500.0 * p.x / p.z + 80.0, 500.0 * p.y / p.z + 80.0);
+        let (u, w) = (u.round() as i64, w.round() as i64);
+        if !(0..160).contains(&u) || !(0..160).contains(&w) {
+            continue;
+        }
+        let (u, w) = (u as usize, w as usize);
+        let z = p.z.round() as u16;
+        if depth.get(u, w) == 0 || z < depth.get(u, w) {
+            depth.set(u, w, z);
+            let px = rgb.pixel_mut(u, w);
+            for i in 0..3 {
+                px[i] = (0.5 * f64::from(c[i]) + 100.0) as u8;
+            }
+        }
+    }
+    let depth = DepthMap::new(depth, 1.0);
+    let win = Window {
+        u0: 0,
+        v0: 0,
+        side: 160,
+    };
+    let centre = truth.t / 1000.0;
+    let turned =
+        |h: [f64; 3]| Pose::new(truth.r * Matrix3::from_diagonal(&Vector3::from(h)), truth.t);
+    for wrong in [[-1.0, -1.0, 1.0], [1.0, -1.0, -1.0], [-1.0, 1.0, -1.0]] {
+        let est = turned(wrong);
+        let r = super::infer::colour_turn(&surf, &est, &centre, diam, &depth, &rgb, &k, &win);
+        assert!((r - truth.r).norm() < 1e-9, "from the turn {wrong:?}: {r}");
+    }
+    let r = super::infer::colour_turn(&surf, &truth, &centre, diam, &depth, &rgb, &k, &win);
+    assert!((r - truth.r).norm() < 1e-9, "the right pose moved: {r}");
 }

@@ -669,6 +669,8 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         s(&report),
         "--jobs",
         "1",
+        "--candidates",
+        "1",
     ]);
     o.expect_code(0);
     let side: serde_json::Value =
@@ -713,6 +715,8 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         "--passes",
         "3",
         "--jobs",
+        "1",
+        "--candidates",
         "1",
     ]);
     o.expect_code(0);
@@ -761,6 +765,8 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         "1",
         "--jobs",
         "1",
+        "--candidates",
+        "1",
     ]);
     o.expect_code(0);
     let (nr, keysr) = rows(&again);
@@ -803,7 +809,7 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         a.extend_from_slice(extra);
         ra6d(&a)
     };
-    infer_many(&["--stage-report", s(&report)]).expect_code(0);
+    infer_many(&["--stage-report", s(&report), "--all-candidates"]).expect_code(0);
     let (n, keys) = rows(&many);
     assert!(
         n >= one && keys <= n,
@@ -813,9 +819,10 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     let any = r["overall"]["recall_any_candidate"].as_f64().unwrap();
     assert!(any >= r["overall"]["recall"].as_f64().unwrap(), "{r}");
-    // verifying keeps one of each object's candidates, its pose unmoved
+    // verifying (the default with several candidates) keeps one of each object's
+    // candidates, its pose unmoved
     let all_rows = std::fs::read_to_string(&many).unwrap();
-    infer_many(&["--verify"]).expect_code(0);
+    infer_many(&[]).expect_code(0);
     let (n_verified, keys_verified) = rows(&many);
     assert_eq!(
         n_verified, keys_verified,
@@ -838,9 +845,14 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&many))).unwrap())
             .unwrap();
     assert_eq!(side["verify"], true, "{side}");
-    let o = infer_many(&["--verify", "--refine"]);
-    o.expect_code(2);
-    assert!(o.stderr.contains("verify"), "{}", o.stderr);
+    let verified = std::fs::read_to_string(&many).unwrap();
+    infer_many(&["--verify"]).expect_code(0);
+    assert_eq!(std::fs::read_to_string(&many).unwrap(), verified);
+    for clash in [["--verify", "--refine"], ["--verify", "--all-candidates"]] {
+        let o = infer_many(&clash);
+        o.expect_code(2);
+        assert!(o.stderr.contains("verify"), "{}", o.stderr);
+    }
     let o = ra6d(&[
         "infer",
         "--dataset",
@@ -848,9 +860,53 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         "--model",
         s(&m),
         "--verify",
+        "--candidates",
+        "1",
     ]);
     o.expect_code(2);
     assert!(o.stderr.contains("--candidates"), "{}", o.stderr);
+    // the default for a two-stage model: four candidates, verified
+    let dflt = d.path().join("p/default.csv");
+    ra6d(&[
+        "infer",
+        "--dataset",
+        s(d.path()),
+        "--model",
+        s(&m),
+        "--out",
+        s(&dflt),
+        "--jobs",
+        "1",
+    ])
+    .expect_code(0);
+    let (nd, keysd) = rows(&dflt);
+    assert_eq!(nd, keysd, "one estimate per object and image");
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&dflt))).unwrap())
+            .unwrap();
+    assert_eq!(
+        (side["candidates"].clone(), side["verify"].clone()),
+        (4.into(), true.into()),
+        "{side}"
+    );
+    assert_eq!(side["colour_check"], true, "{side}");
+    ra6d(&[
+        "infer",
+        "--dataset",
+        s(d.path()),
+        "--model",
+        s(&m),
+        "--out",
+        s(&dflt),
+        "--jobs",
+        "1",
+        "--no-colour-check",
+    ])
+    .expect_code(0);
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&dflt))).unwrap())
+            .unwrap();
+    assert_eq!(side["colour_check"], false, "{side}");
     infer_many(&["--refine", "--refine-hypotheses", "0"]).expect_code(0);
     let (n_refined, keys_refined) = rows(&many);
     assert_eq!(n_refined, keys_refined, "one estimate per object and image");
