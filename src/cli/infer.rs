@@ -55,9 +55,10 @@ pub struct Args {
     #[arg(long)]
     refine: bool,
     /// With `--refine`: the global rotation search of `ra6d refine --hypotheses` (0, 12,
-    /// 24 or 60 starts; 24 takes about 10× a local refinement's time). On by default here,
-    /// unlike `ra6d refine`'s: this network's rotations are what is unreliable.
-    #[arg(long, default_value_t = 24, value_parser = super::range::hypotheses, requires = "refine")]
+    /// 24 or 60 starts; 24 takes about 10× a local refinement's time). Off by default
+    /// since session 25, as in `ra6d refine`: from the shipped teacher's estimates a local
+    /// refinement scores 84.4 % on the dev seed, the search 79.9 (docs/results.md).
+    #[arg(long, default_value_t = 0, value_parser = super::range::hypotheses, requires = "refine")]
     refine_hypotheses: usize,
     /// Two-stage models: up to K localisations of each object per frame (the localiser's
     /// centre votes' K strongest modes, at least half a diameter apart), each its own
