@@ -633,9 +633,7 @@ impl Predictor {
         }
         dets
     }
-}
 
-impl Predictor {
     /// [`colour_turn`] for one estimate of class `cls` from the crop in window `w`.
     fn check_colours(
         &self,

@@ -791,8 +791,8 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
         o.expect_code(2);
         assert!(o.stderr.contains("recrop"), "{}", o.stderr);
     }
-    let many = d.path().join("p/many.csv");
-    let infer_many = |extra: &[&str]| {
+    // `infer` with the two-stage model, one thread, into `out`
+    let infer_into = |out: &Path, extra: &[&str]| {
         let mut a = vec![
             "infer",
             "--dataset",
@@ -800,14 +800,18 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
             "--model",
             s(&m),
             "--out",
-            s(&many),
-            "--candidates",
-            "3",
+            s(out),
             "--jobs",
             "1",
         ];
         a.extend_from_slice(extra);
         ra6d(&a)
+    };
+    let many = d.path().join("p/many.csv");
+    let infer_many = |extra: &[&str]| {
+        let mut a = vec!["--candidates", "3"];
+        a.extend_from_slice(extra);
+        infer_into(&many, &a)
     };
     infer_many(&["--stage-report", s(&report), "--all-candidates"]).expect_code(0);
     let (n, keys) = rows(&many);
@@ -865,47 +869,25 @@ fn a_two_stage_teacher_localises_crops_and_reports_its_stages() {
     ]);
     o.expect_code(2);
     assert!(o.stderr.contains("--candidates"), "{}", o.stderr);
-    // the default for a two-stage model: four candidates, verified
+    // the default for a two-stage model: four candidates, verified, colours checked
     let dflt = d.path().join("p/default.csv");
-    ra6d(&[
-        "infer",
-        "--dataset",
-        s(d.path()),
-        "--model",
-        s(&m),
-        "--out",
-        s(&dflt),
-        "--jobs",
-        "1",
-    ])
-    .expect_code(0);
+    let infer_default = |extra: &[&str]| {
+        infer_into(&dflt, extra).expect_code(0);
+        let side: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&dflt))).unwrap())
+                .unwrap();
+        side
+    };
+    let side = infer_default(&[]);
     let (nd, keysd) = rows(&dflt);
     assert_eq!(nd, keysd, "one estimate per object and image");
-    let side: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&dflt))).unwrap())
-            .unwrap();
     assert_eq!(
         (side["candidates"].clone(), side["verify"].clone()),
         (4.into(), true.into()),
         "{side}"
     );
     assert_eq!(side["colour_check"], true, "{side}");
-    ra6d(&[
-        "infer",
-        "--dataset",
-        s(d.path()),
-        "--model",
-        s(&m),
-        "--out",
-        s(&dflt),
-        "--jobs",
-        "1",
-        "--no-colour-check",
-    ])
-    .expect_code(0);
-    let side: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(format!("{}.json", s(&dflt))).unwrap())
-            .unwrap();
+    let side = infer_default(&["--no-colour-check"]);
     assert_eq!(side["colour_check"], false, "{side}");
     infer_many(&["--refine", "--refine-hypotheses", "0"]).expect_code(0);
     let (n_refined, keys_refined) = rows(&many);
