@@ -95,6 +95,15 @@ pub struct Args {
     /// fill guided by the network's RGB).
     #[arg(long, value_enum, value_name = "METHOD")]
     depth_completion: Option<CompletionArg>,
+    /// Students of a crop model: fill the holes of each crop's aerosol depth, in training
+    /// and at inference, and mark the filled points as unreliable (attention 1 in the
+    /// AGP's tenth channel; with `--no-attention` they are plain points).
+    #[arg(long)]
+    fill_crop_holes: bool,
+    /// Students of a crop model: smooth each crop's aerosol depth (5 × 5, readings within
+    /// 30 mm of each other; edges kept), in training and at inference.
+    #[arg(long)]
+    smooth_crop_depth: bool,
     /// No colour / blur augmentation.
     #[arg(long)]
     no_augment: bool,
@@ -165,6 +174,15 @@ enum CompletionArg {
     Guided,
 }
 
+impl CompletionArg {
+    fn method(self) -> DepthCompletion {
+        match self {
+            CompletionArg::Ipbasic => DepthCompletion::Ipbasic,
+            CompletionArg::Guided => DepthCompletion::Guided,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum RoleArg {
     Teacher,
@@ -197,14 +215,13 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         no_kp_loss: args.no_kp_loss,
         no_attention: args.no_attention,
         from_scratch: args.from_scratch,
-        depth_completion: args.depth_completion.map(|c| match c {
-            CompletionArg::Ipbasic => DepthCompletion::Ipbasic,
-            CompletionArg::Guided => DepthCompletion::Guided,
-        }),
+        depth_completion: args.depth_completion.map(CompletionArg::method),
+        crop_fill: args.fill_crop_holes,
+        crop_smooth: args.smooth_crop_depth,
     };
     if role == Role::Teacher && (variant != Variant::default() || args.teacher.is_some()) {
         anyhow::bail!(
-            "--teacher and the variant flags (--no-…, --from-scratch, --depth-completion) are for --role student"
+            "--teacher and the variant flags (--no-…, --from-scratch, --depth-completion, --fill-crop-holes, --smooth-crop-depth) are for --role student"
         );
     }
     if let Some(dir) = &args.localiser {

@@ -380,6 +380,16 @@ pub struct Variant {
     /// baseline, after Son et al.); none for models trained before it existed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub depth_completion: Option<DepthCompletion>,
+    /// Crop models: the holes of each crop's aerosol depth filled
+    /// ([`super::crop::Crop::fill_holes`]) and the filled points' attention set to 1 —
+    /// the AGP marks them as depth not to be trusted. False for models trained before it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub crop_fill: bool,
+    /// Crop models: each crop's aerosol depth smoothed, edges kept
+    /// ([`super::crop::Crop::smooth_depth`]): the medium's depth noise grows with its
+    /// optical depth. False for models trained before it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub crop_smooth: bool,
 }
 
 /// How a student's aerosol depth is completed (`ra6d complete-depth`'s methods, with
@@ -412,7 +422,17 @@ impl DepthCompletion {
 }
 
 impl Variant {
-    /// The flags as a short label (`full` when none is set).
+    /// What this variant does to a crop's depth.
+    pub fn crop_prep(&self) -> super::crop::Prep {
+        super::crop::Prep {
+            smooth: self.crop_smooth,
+            fill: self.crop_fill,
+        }
+    }
+
+    /// The flags as a short label (`full` when none is set). The crop depth's preparation
+    /// ([`Variant::crop_prep`]) is not a flag here: it is the input's preprocessing, the
+    /// same for a method and its baseline (`config.json` records it).
     pub fn label(&self) -> String {
         let mut v = Vec::new();
         if self.no_dehaze {

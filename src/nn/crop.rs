@@ -103,6 +103,9 @@ pub struct Crop {
     pub labels: Vec<u8>,
     /// The window.
     pub window: Window,
+    /// Which crop pixels hold filled depth rather than a reading ([`Crop::fill_holes`];
+    /// empty when nothing was filled).
+    pub filled: Vec<bool>,
 }
 
 /// Cuts `w` out of `view` (full-resolution depth and image; attention at any resolution)
@@ -145,10 +148,48 @@ pub fn crop(view: &View, k: &Intrinsics, labels: &[u8], w: &Window, net: usize) 
         k: w.intrinsics(k),
         labels: lab,
         window: *w,
+        filled: Vec::new(),
     }
 }
 
 impl Crop {
+    /// [`smooth_depth`] of the crop's depth.
+    pub fn smooth_depth(&mut self, radius: usize, band: f64) {
+        smooth_depth(&mut self.view.depth, radius, band);
+    }
+
+    /// Fills the holes of the crop's depth inside the frame (`full`: its size; what
+    /// lies outside stays empty) by push-pull interpolation of the readings ([`push_pull`])
+    /// and marks the filled pixels in [`Crop::filled`]. Readings keep their value.
+    pub fn fill_holes(&mut self, full: ImageSize) {
+        let side = self.window.side;
+        let inside = |x: usize, y: usize| {
+            let (u, v) = (self.window.u0 + x as i64, self.window.v0 + y as i64);
+            u >= 0 && v >= 0 && (u as usize) < full.width && (v as usize) < full.height
+        };
+        let z: Vec<f32> = self
+            .view
+            .depth
+            .raw
+            .data()
+            .iter()
+            .map(|&r| f32::from(r))
+            .collect();
+        let done = push_pull(&z, side, side);
+        let mut filled = vec![false; side * side];
+        for y in 0..side {
+            for x in 0..side {
+                let i = y * side + x;
+                if z[i] == 0.0 && done[i] > 0.0 && inside(x, y) {
+                    let r = done[i].round().clamp(1.0, f32::from(u16::MAX)) as u16;
+                    self.view.depth.raw.set(x, y, r);
+                    filled[i] = true;
+                }
+            }
+        }
+        self.filled = filled;
+    }
+
     /// Keeps only the depth within `radius` (m) of `centre` (m, camera frame): pixels
     /// farther away lose their depth, so that no point is drawn there.
     pub fn keep_ball(&mut self, centre: [f64; 3], radius: f64) {
@@ -171,6 +212,153 @@ impl Crop {
             }
         }
     }
+}
+
+/// What is done to a crop's depth before its points are drawn (a student's variant;
+/// nothing for teachers and models made before it).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Prep {
+    /// [`Crop::smooth_depth`] with [`SMOOTH_RADIUS`] and [`SMOOTH_BAND_MM`].
+    pub smooth: bool,
+    /// [`Crop::fill_holes`] (after the smoothing).
+    pub fill: bool,
+}
+
+/// Radius (px) of the crop depth's smoothing.
+pub const SMOOTH_RADIUS: usize = 2;
+/// Depth band (mm) of the crop depth's smoothing: readings farther from a pixel's own
+/// are other surfaces (edges are kept).
+pub const SMOOTH_BAND_MM: f64 = 30.0;
+
+/// The second stage's crop of `view` in window `w` ([`crop`]), its depth prepared as
+/// `prep` says, then only the depth within `cc.radius` × `diameter` of `centre` kept
+/// ([`Crop::keep_ball`]).
+#[allow(clippy::too_many_arguments)]
+pub fn metric_crop(
+    view: &View,
+    k: &Intrinsics,
+    labels: &[u8],
+    w: &Window,
+    cc: &CropConfig,
+    centre: [f64; 3],
+    diameter: f64,
+    prep: Prep,
+) -> Crop {
+    let mut c = crop(view, k, labels, w, cc.size);
+    if prep.smooth {
+        c.smooth_depth(SMOOTH_RADIUS, SMOOTH_BAND_MM);
+    }
+    if prep.fill {
+        c.fill_holes(view.depth.size());
+    }
+    c.keep_ball(centre, cc.radius * diameter);
+    c
+}
+
+/// Push-pull hole filling of `z` (`w` × `h`, 0 = no value): the values are averaged
+/// down a pyramid of 2 × 2 blocks (each block the mean of its children that have one)
+/// until a level has no hole, then every hole takes the bilinear interpolation of the
+/// level above. Values stay; all holes are filled when `z` has any value (else zeros).
+pub fn push_pull(z: &[f32], w: usize, h: usize) -> Vec<f32> {
+    // the pyramid: (values, widths, heights); 0 = no value
+    let mut levels = vec![(z.to_vec(), w, h)];
+    loop {
+        let (cur, cw, ch) = levels.last().expect("level 0");
+        if !cur.contains(&0.0) || (*cw <= 1 && *ch <= 1) {
+            break;
+        }
+        let (nw, nh) = (cw.div_ceil(2), ch.div_ceil(2));
+        let mut next = vec![0f32; nw * nh];
+        for y in 0..nh {
+            for x in 0..nw {
+                let (mut s, mut n) = (0f32, 0f32);
+                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    let (u, v) = (2 * x + dx, 2 * y + dy);
+                    if u < *cw && v < *ch && cur[v * cw + u] > 0.0 {
+                        s += cur[v * cw + u];
+                        n += 1.0;
+                    }
+                }
+                if n > 0.0 {
+                    next[y * nw + x] = s / n;
+                }
+            }
+        }
+        levels.push((next, nw, nh));
+    }
+    // pull: from the top down, holes take the level above, bilinearly
+    for l in (0..levels.len() - 1).rev() {
+        let (up, uw, uh) = levels[l + 1].clone();
+        let (cur, cw, _) = &mut levels[l];
+        let ch = cur.len() / *cw;
+        for y in 0..ch {
+            for x in 0..*cw {
+                if cur[y * *cw + x] > 0.0 {
+                    continue;
+                }
+                let fx = ((x as f32 + 0.5) / 2.0 - 0.5).clamp(0.0, (uw - 1) as f32);
+                let fy = ((y as f32 + 0.5) / 2.0 - 0.5).clamp(0.0, (uh - 1) as f32);
+                let (x0, y0) = (fx.floor() as usize, fy.floor() as usize);
+                let (x1, y1) = ((x0 + 1).min(uw - 1), (y0 + 1).min(uh - 1));
+                let (ax, ay) = (fx - x0 as f32, fy - y0 as f32);
+                // weights of the corners that have a value
+                let mut s = 0f32;
+                let mut n = 0f32;
+                for (u, v, wt) in [
+                    (x0, y0, (1.0 - ax) * (1.0 - ay)),
+                    (x1, y0, ax * (1.0 - ay)),
+                    (x0, y1, (1.0 - ax) * ay),
+                    (x1, y1, ax * ay),
+                ] {
+                    let val = up[v * uw + u];
+                    if val > 0.0 && wt > 0.0 {
+                        s += wt * val;
+                        n += wt;
+                    }
+                }
+                if n > 0.0 {
+                    cur[y * *cw + x] = s / n;
+                }
+            }
+        }
+    }
+    levels.swap_remove(0).0
+}
+
+/// Edge-preserving smoothing of a depth map's readings: each becomes the mean of the
+/// readings within `radius` px whose depth lies within `band` mm of its own (rounded to
+/// the map's units); holes stay holes.
+pub fn smooth_depth(depth: &mut DepthMap, radius: usize, band: f64) {
+    let size = depth.size();
+    let (w, h) = (size.width as i64, size.height as i64);
+    let s = depth.depth_scale;
+    let z: Vec<f64> = depth.raw.data().iter().map(|&r| f64::from(r) * s).collect();
+    let r = radius as i64;
+    let mut out = depth.raw.clone();
+    for y in 0..h {
+        for x in 0..w {
+            let z0 = z[(y * w + x) as usize];
+            if z0 <= 0.0 {
+                continue;
+            }
+            let (mut sum, mut n) = (0.0, 0.0);
+            for v in (y - r).max(0)..=(y + r).min(h - 1) {
+                for u in (x - r).max(0)..=(x + r).min(w - 1) {
+                    let zj = z[(v * w + u) as usize];
+                    if zj > 0.0 && (zj - z0).abs() <= band {
+                        sum += zj;
+                        n += 1.0;
+                    }
+                }
+            }
+            out.set(
+                x as usize,
+                y as usize,
+                ((sum / n) / s).round().max(1.0) as u16,
+            );
+        }
+    }
+    depth.raw = out;
 }
 
 /// The footprint in source pixels of network pixel `p` (of `net`) along one axis.
@@ -369,5 +557,126 @@ mod tests {
         };
         let out = resample_rgb(&img, size, &w, 2);
         assert!(out.data().iter().all(|&x| x == 100));
+    }
+
+    #[test]
+    fn push_pull_keeps_values_and_fills_holes_from_them() {
+        // a constant with holes is filled with the constant; readings stay
+        let (w, h) = (13, 9);
+        let mut z = vec![1500f32; w * h];
+        for i in [0, 5, 6, 7, 20, 21, 33, 34, 35, 36, 50, 116] {
+            z[i] = 0.0;
+        }
+        let f = push_pull(&z, w, h);
+        assert!(f.iter().all(|&x| (x - 1500.0).abs() < 1e-3), "{f:?}");
+        // one reading: every pixel takes it
+        let mut one = vec![0f32; w * h];
+        one[40] = 800.0;
+        assert!(push_pull(&one, w, h)
+            .iter()
+            .all(|&x| (x - 800.0).abs() < 1e-3));
+        // no reading: nothing to fill from
+        assert!(push_pull(&vec![0f32; w * h], w, h)
+            .iter()
+            .all(|&x| x == 0.0));
+        // a hole between two halves lies between them; the halves stay
+        let mut two: Vec<f32> = (0..w * h)
+            .map(|i| if i % w < 6 { 1000.0 } else { 2000.0 })
+            .collect();
+        two[4 * w + 6] = 0.0;
+        let f = push_pull(&two, w, h);
+        assert!(
+            f[4 * w + 6] > 1000.0 && f[4 * w + 6] < 2000.0,
+            "{}",
+            f[4 * w + 6]
+        );
+        for (a, b) in f.iter().zip(&two) {
+            if *b > 0.0 {
+                assert_eq!(a, b);
+            }
+        }
+    }
+
+    #[test]
+    fn holes_are_filled_and_marked_only_inside_the_frame() {
+        // a wall at 1 m with a square hole; the window reaches 10 px past the left edge
+        let size = ImageSize::new(64, 48);
+        let mut raw = Image::<u16, 1>::new(size);
+        for v in 0..48 {
+            for u in 0..64 {
+                let hole = (20..26).contains(&u) && (20..26).contains(&v);
+                raw.set(u, v, if hole { 0 } else { 1000 });
+            }
+        }
+        let view = View {
+            depth: DepthMap::new(raw, 1.0),
+            image: RgbImage::filled(size, 100),
+            attention: None,
+        };
+        let w = Window {
+            u0: -10,
+            v0: 10,
+            side: 40,
+        };
+        let mut c = crop(&view, &k(), &[], &w, 8);
+        c.fill_holes(size);
+        let marked: Vec<(usize, usize)> = (0..40 * 40)
+            .filter(|&i| c.filled[i])
+            .map(|i| (i % 40, i / 40))
+            .collect();
+        // exactly the 36 hole pixels, at their crop coordinates, filled with 1 m
+        assert_eq!(marked.len(), 36);
+        assert!(marked
+            .iter()
+            .all(|&(x, y)| (30..36).contains(&x) && (10..16).contains(&y)));
+        assert!(marked
+            .iter()
+            .all(|&(x, y)| c.view.depth.mm(x, y) == Some(1000.0)));
+        // outside the frame stays empty
+        assert!((0..40).all(|y| (0..10).all(|x| c.view.depth.mm(x, y).is_none())));
+    }
+
+    #[test]
+    fn smoothing_averages_noise_and_keeps_edges_and_holes() {
+        // left: a ±10 mm checkerboard about 1 m; right: a step to 1.1 m; one hole
+        let size = ImageSize::new(20, 20);
+        let mut raw = Image::<u16, 1>::new(size);
+        for v in 0..20 {
+            for u in 0..20 {
+                let z = if u >= 10 {
+                    1100
+                } else if (u + v) % 2 == 0 {
+                    990
+                } else {
+                    1010
+                };
+                raw.set(u, v, z);
+            }
+        }
+        raw.set(4, 15, 0);
+        let view = View {
+            depth: DepthMap::new(raw, 1.0),
+            image: RgbImage::filled(size, 100),
+            attention: None,
+        };
+        let w = Window {
+            u0: 0,
+            v0: 0,
+            side: 20,
+        };
+        let mut c = crop(&view, &k(), &[], &w, 4);
+        c.smooth_depth(2, 30.0);
+        // a 5 × 5 window of the checkerboard holds 13 of its centre's kind and 12 of the
+        // other: (13 · 990 + 12 · 1010) / 25 = 999.6 and (13 · 1010 + 12 · 990) / 25 =
+        // 1000.4, both 1000 mm once rounded; at a corner (3 × 3: 5 and 4) 998.9 → 999
+        assert_eq!(c.view.depth.mm(4, 4), Some(1000.0));
+        assert_eq!(c.view.depth.mm(5, 4), Some(1000.0));
+        assert_eq!(c.view.depth.mm(0, 0), Some(999.0));
+        // the step's far side is not pulled towards the near one, nor the near side
+        // (beyond the band) towards the far one
+        assert!((10..20).all(|u| (0..20).all(|v| c.view.depth.mm(u, v) == Some(1100.0))));
+        assert!((0..20).all(|v| c.view.depth.mm(9, v).unwrap() < 1011.0));
+        // the hole stays a hole
+        assert_eq!(c.view.depth.mm(4, 15), None);
     }
 }

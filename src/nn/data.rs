@@ -819,6 +819,24 @@ pub fn build_sample(
     }
 }
 
+/// Marks the points of `sample` drawn on filled depth (`filled`, by pixel: a crop's
+/// [`super::crop::Crop::filled`]) as unreliable: attention 1, in the AGP's tenth
+/// channel too when the sample has it (`with_attention`).
+pub fn mark_filled(sample: &mut Sample, filled: &[bool], with_attention: bool) {
+    if filled.is_empty() {
+        return;
+    }
+    let dim = sample.feats.len() / sample.xyz.len().max(1);
+    for (i, &p) in sample.pixels.iter().enumerate() {
+        if filled.get(p).copied().unwrap_or(false) {
+            sample.attention[i] = 1.0;
+            if with_attention {
+                sample.feats[i * dim + dim - 1] = 1.0;
+            }
+        }
+    }
+}
+
 /// Offset targets of a sample for the frame's GT poses.
 pub fn targets(sample: &Sample, frame: &Frame, objects: &ObjectSet) -> Targets {
     let n_kp = objects.keypoints.first().map_or(0, |k| k.len());

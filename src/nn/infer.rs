@@ -558,6 +558,7 @@ impl Predictor {
         let mut cfg = self.info.net.clone();
         cfg.points = self.points;
         let mut samples = Vec::new();
+        let prep = self.info.train.variant.crop_prep();
         for (i, d) in found.iter().enumerate() {
             let Some(cls) = self.objects.class_of(d.obj_id) else {
                 continue;
@@ -566,13 +567,12 @@ impl Predictor {
             let Some(w) = super::crop::Window::around(k, d.centre, diam, cc.scale) else {
                 continue;
             };
-            let mut c = super::crop::crop(view, k, &[], &w, cc.size);
-            c.keep_ball(d.centre, cc.radius * diam);
+            let c = super::crop::metric_crop(view, k, &[], &w, cc, d.centre, diam, prep);
             let Some(pixels) = data::choose_cloud(&cfg, &c.view.depth, None, rng) else {
                 continue;
             };
             let origin = d.centre.map(|x| x as f32);
-            let s = data::build_sample(
+            let mut s = data::build_sample(
                 &cfg,
                 &c.view,
                 &c.k,
@@ -581,6 +581,7 @@ impl Predictor {
                 self.info.in_dim == 10,
                 origin,
             );
+            data::mark_filled(&mut s, &c.filled, self.info.in_dim == 10);
             samples.push((i, cls, d.score, s, w));
         }
         t.agp_ms += ta.elapsed().as_secs_f64() * 1e3;
@@ -855,8 +856,8 @@ impl Predictor {
             let Some(w) = super::crop::Window::around(&k, d.centre, diam, cc.scale) else {
                 continue;
             };
-            let mut cr = super::crop::crop(&view, &k, &labels, &w, cc.size);
-            cr.keep_ball(d.centre, cc.radius * diam);
+            let prep = self.info.train.variant.crop_prep();
+            let cr = super::crop::metric_crop(&view, &k, &labels, &w, cc, d.centre, diam, prep);
             let Some(px) = data::choose_pixels(&cr.view.depth, None, self.points, &mut rng) else {
                 continue;
             };

@@ -1274,3 +1274,25 @@ fn the_colour_check_turns_an_estimate_half_round_where_only_colour_tells() {
     let r = super::infer::colour_turn(&surf, &truth, &centre, diam, &depth, &rgb, &k, &win);
     assert!((r - truth.r).norm() < 1e-9, "the right pose moved: {r}");
 }
+
+#[test]
+fn filled_points_carry_attention_one() {
+    let (mut s, _) = sample(0, true);
+    let (mut plain, _) = sample(0, false);
+    // mark every other drawn pixel as filled
+    let area = s.pixels.iter().max().unwrap() + 1;
+    let mut filled = vec![false; area];
+    for p in s.pixels.iter().step_by(2) {
+        filled[*p] = true;
+    }
+    data::mark_filled(&mut s, &filled, true);
+    data::mark_filled(&mut plain, &filled, false);
+    for (i, p) in s.pixels.iter().enumerate() {
+        let want = if filled[*p] { 1.0 } else { 0.5 };
+        assert_eq!(s.attention[i], want);
+        assert_eq!(s.feats[i * 10 + 9], want);
+        // a 9-D cloud keeps its features: only the attention record changes
+        assert_eq!(plain.feats.len(), s.feats.len() / 10 * 9);
+        assert_eq!(plain.feats[i * 9..i * 9 + 9], s.feats[i * 10..i * 10 + 9]);
+    }
+}

@@ -257,7 +257,7 @@ fn make_item(
         ),
     };
     // the crop (dynamic zoom-in around the GT centre) or the whole frame
-    let (view, other, k, labels, origin) = match (&cfg.crop, at.instance) {
+    let (view, other, k, labels, origin, filled) = match (&cfg.crop, at.instance) {
         (Some(cc), Some(j)) => {
             let (cls, centre) = instance_centre(&tf.frame, objects, j);
             let d = objects.diameters[cls - 1];
@@ -270,19 +270,20 @@ fn make_item(
                 .intrinsics(&tf.frame.k)
                 .back_project(half - 0.5, half - 0.5, z);
             let origin = [p.x as f32, p.y as f32, p.z as f32];
-            let cut = |v: &data::View, labels: &[u8]| {
-                let mut c = super::crop::crop(v, &tf.frame.k, labels, &w, cc.size);
-                c.keep_ball([p.x, p.y, p.z], cc.radius * d);
-                c
+            let cut = |v: &data::View, labels: &[u8], prep: super::crop::Prep| {
+                super::crop::metric_crop(v, &tf.frame.k, labels, &w, cc, [p.x, p.y, p.z], d, prep)
             };
-            let c = cut(view, &tf.frame.labels);
-            let o = other.map(|o| cut(o, &[]).view);
+            // the student's depth prepared (the teacher's clean depth as it is)
+            let prep = tc.variant.crop_prep();
+            let c = cut(view, &tf.frame.labels, prep);
+            let o = other.map(|o| cut(o, &[], Default::default()).view);
             (
                 std::borrow::Cow::Owned(c.view),
                 o.map(std::borrow::Cow::Owned),
                 c.k,
                 std::borrow::Cow::Owned(c.labels),
                 origin,
+                c.filled,
             )
         }
         _ => (
@@ -291,6 +292,7 @@ fn make_item(
             tf.frame.k,
             std::borrow::Cow::Borrowed(tf.frame.labels.as_slice()),
             [0.0f32; 3],
+            Vec::new(),
         ),
     };
     let pixels = data::choose_cloud(cfg, &view.depth, other.as_ref().map(|o| &o.depth), &mut rng)?;
@@ -298,7 +300,8 @@ fn make_item(
     if tc.augment {
         v.image = data::augment(&v.image, &mut rng);
     }
-    let sample = data::build_sample(cfg, &v, &k, &pixels, &labels, with_attention, origin);
+    let mut sample = data::build_sample(cfg, &v, &k, &pixels, &labels, with_attention, origin);
+    data::mark_filled(&mut sample, &filled, with_attention);
     let targets = data::targets(&sample, &tf.frame, objects);
     let teacher = other.map(|o| data::build_sample(cfg, &o, &k, &pixels, &labels, false, origin));
     Some(Item {
@@ -878,6 +881,12 @@ pub fn train(
     let objects_ids = object_ids(ds, opts, teacher_info.as_ref())?;
     let objects =
         ObjectSet::load(ds, &objects_ids, cfg.keypoints)?.with_fragments(ds, cfg.fragments)?;
+    if tc.variant.crop_prep() != super::crop::Prep::default() && cfg.crop.is_none() {
+        return Err(Error::setting(
+            "crop_fill",
+            "only a crop model (the second stage) smooths or fills its crops' depth",
+        ));
+    }
     let with_attention = tc.role == Role::Student && !tc.variant.no_attention;
     let in_dim = if with_attention { 10 } else { 9 };
     let distil = tc.role == Role::Student && !tc.variant.no_distill;
