@@ -159,7 +159,7 @@ impl Crop {
     }
 
     /// Fills the holes of the crop's depth inside the frame (`full`: its size; what
-    /// lies outside stays empty) by push-pull interpolation of the readings ([`push_pull`])
+    /// lies outside stays empty) by push-pull interpolation of the readings ([`crate::fog::fill_holes`])
     /// and marks the filled pixels in [`Crop::filled`]. Readings keep their value.
     pub fn fill_holes(&mut self, full: ImageSize) {
         let side = self.window.side;
@@ -175,7 +175,7 @@ impl Crop {
             .iter()
             .map(|&r| f32::from(r))
             .collect();
-        let done = push_pull(&z, side, side);
+        let done = crate::fog::fill_holes(&z, ImageSize::new(side, side));
         let mut filled = vec![false; side * side];
         for y in 0..side {
             for x in 0..side {
@@ -253,76 +253,6 @@ pub fn metric_crop(
     }
     c.keep_ball(centre, cc.radius * diameter);
     c
-}
-
-/// Push-pull hole filling of `z` (`w` × `h`, 0 = no value): the values are averaged
-/// down a pyramid of 2 × 2 blocks (each block the mean of its children that have one)
-/// until a level has no hole, then every hole takes the bilinear interpolation of the
-/// level above. Values stay; all holes are filled when `z` has any value (else zeros).
-pub fn push_pull(z: &[f32], w: usize, h: usize) -> Vec<f32> {
-    // the pyramid: (values, widths, heights); 0 = no value
-    let mut levels = vec![(z.to_vec(), w, h)];
-    loop {
-        let (cur, cw, ch) = levels.last().expect("level 0");
-        if !cur.contains(&0.0) || (*cw <= 1 && *ch <= 1) {
-            break;
-        }
-        let (nw, nh) = (cw.div_ceil(2), ch.div_ceil(2));
-        let mut next = vec![0f32; nw * nh];
-        for y in 0..nh {
-            for x in 0..nw {
-                let (mut s, mut n) = (0f32, 0f32);
-                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                    let (u, v) = (2 * x + dx, 2 * y + dy);
-                    if u < *cw && v < *ch && cur[v * cw + u] > 0.0 {
-                        s += cur[v * cw + u];
-                        n += 1.0;
-                    }
-                }
-                if n > 0.0 {
-                    next[y * nw + x] = s / n;
-                }
-            }
-        }
-        levels.push((next, nw, nh));
-    }
-    // pull: from the top down, holes take the level above, bilinearly
-    for l in (0..levels.len() - 1).rev() {
-        let (up, uw, uh) = levels[l + 1].clone();
-        let (cur, cw, _) = &mut levels[l];
-        let ch = cur.len() / *cw;
-        for y in 0..ch {
-            for x in 0..*cw {
-                if cur[y * *cw + x] > 0.0 {
-                    continue;
-                }
-                let fx = ((x as f32 + 0.5) / 2.0 - 0.5).clamp(0.0, (uw - 1) as f32);
-                let fy = ((y as f32 + 0.5) / 2.0 - 0.5).clamp(0.0, (uh - 1) as f32);
-                let (x0, y0) = (fx.floor() as usize, fy.floor() as usize);
-                let (x1, y1) = ((x0 + 1).min(uw - 1), (y0 + 1).min(uh - 1));
-                let (ax, ay) = (fx - x0 as f32, fy - y0 as f32);
-                // weights of the corners that have a value
-                let mut s = 0f32;
-                let mut n = 0f32;
-                for (u, v, wt) in [
-                    (x0, y0, (1.0 - ax) * (1.0 - ay)),
-                    (x1, y0, ax * (1.0 - ay)),
-                    (x0, y1, (1.0 - ax) * ay),
-                    (x1, y1, ax * ay),
-                ] {
-                    let val = up[v * uw + u];
-                    if val > 0.0 && wt > 0.0 {
-                        s += wt * val;
-                        n += wt;
-                    }
-                }
-                if n > 0.0 {
-                    cur[y * *cw + x] = s / n;
-                }
-            }
-        }
-    }
-    levels.swap_remove(0).0
 }
 
 /// Edge-preserving smoothing of a depth map's readings: each becomes the mean of the
@@ -561,6 +491,8 @@ mod tests {
 
     #[test]
     fn push_pull_keeps_values_and_fills_holes_from_them() {
+        let push_pull =
+            |z: &[f32], w: usize, h: usize| crate::fog::fill_holes(z, ImageSize::new(w, h));
         // a constant with holes is filled with the constant; readings stay
         let (w, h) = (13, 9);
         let mut z = vec![1500f32; w * h];

@@ -784,6 +784,7 @@ impl Predictor {
                 "needs a two-stage model (one with a localiser)",
             ));
         };
+        let prep = self.info.train.variant.crop_prep();
         let k = f.camera.intrinsics_of(&f.scene.camera_path(), f.im_id)?;
         let raw = self.read(f)?;
         let gt_all = crate::dataset::bop::read_scene_gt(&f.scene.gt_path())?;
@@ -856,7 +857,6 @@ impl Predictor {
             let Some(w) = super::crop::Window::around(&k, d.centre, diam, cc.scale) else {
                 continue;
             };
-            let prep = self.info.train.variant.crop_prep();
             let cr = super::crop::metric_crop(&view, &k, &labels, &w, cc, d.centre, diam, prep);
             let Some(px) = data::choose_pixels(&cr.view.depth, None, self.points, &mut rng) else {
                 continue;

@@ -883,7 +883,7 @@ pub fn train(
         ObjectSet::load(ds, &objects_ids, cfg.keypoints)?.with_fragments(ds, cfg.fragments)?;
     if tc.variant.crop_prep() != super::crop::Prep::default() && cfg.crop.is_none() {
         return Err(Error::setting(
-            "crop_fill",
+            "variant",
             "only a crop model (the second stage) smooths or fills its crops' depth",
         ));
     }
