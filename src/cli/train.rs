@@ -104,6 +104,10 @@ pub struct Args {
     /// 30 mm of each other; edges kept), in training and at inference.
     #[arg(long)]
     smooth_crop_depth: bool,
+    /// Students of a whole-frame model (a localiser): smooth the whole frame's aerosol
+    /// depth as --smooth-crop-depth smooths a crop's, in training and at inference.
+    #[arg(long)]
+    smooth_frame_depth: bool,
     /// No colour / blur augmentation.
     #[arg(long)]
     no_augment: bool,
@@ -218,18 +222,31 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         depth_completion: args.depth_completion.map(CompletionArg::method),
         crop_fill: args.fill_crop_holes,
         crop_smooth: args.smooth_crop_depth,
+        frame_smooth: args.smooth_frame_depth,
     };
     if role == Role::Teacher && (variant != Variant::default() || args.teacher.is_some()) {
         anyhow::bail!(
-            "--teacher and the variant flags (--no-…, --from-scratch, --depth-completion, --fill-crop-holes, --smooth-crop-depth) are for --role student"
+            "--teacher and the variant flags (--no-…, --from-scratch, --depth-completion, --fill-crop-holes, --smooth-crop-depth, --smooth-frame-depth) are for --role student"
+        );
+    }
+    // a crop model (the second stage) or a whole-frame one, known before anything is
+    // written (the dehazer's copy below)
+    let crop = match &args.teacher {
+        Some(t) => ra6d::nn::model::read_info(t)?.net.crop.is_some(),
+        None => PoseNetConfig::preset(&args.preset).is_some_and(|n| n.crop.is_some()),
+    };
+    if (args.smooth_crop_depth || args.fill_crop_holes) && !crop {
+        anyhow::bail!(
+            "--smooth-crop-depth, --fill-crop-holes: only a crop model (the second stage) smooths or fills its crops' depth; a whole-frame model (a localiser): --smooth-frame-depth"
+        );
+    }
+    if args.smooth_frame_depth && crop {
+        anyhow::bail!(
+            "--smooth-frame-depth: only a whole-frame model (a localiser) smooths the whole frame's depth; a crop model: --smooth-crop-depth"
         );
     }
     if let Some(dir) = &args.localiser {
         let l = ra6d::nn::model::read_info(dir)?;
-        let crop = match &args.teacher {
-            Some(t) => ra6d::nn::model::read_info(t)?.net.crop.is_some(),
-            None => PoseNetConfig::preset(&args.preset).is_some_and(|n| n.crop.is_some()),
-        };
         if !crop {
             anyhow::bail!(
                 "--localiser: only a crop model (--preset cpu, tiny-crop) has a first stage"

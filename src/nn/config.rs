@@ -390,6 +390,11 @@ pub struct Variant {
     /// optical depth. False for models trained before it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub crop_smooth: bool,
+    /// Whole-frame models (localisers): the frame's aerosol depth smoothed as
+    /// [`Variant::crop_smooth`] smooths a crop's ([`super::crop::smooth_frame`]),
+    /// before the points are drawn. False for models trained before it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub frame_smooth: bool,
 }
 
 /// How a student's aerosol depth is completed (`ra6d complete-depth`'s methods, with

@@ -255,6 +255,12 @@ pub fn metric_crop(
     c
 }
 
+/// A whole frame's depth smoothed as a crop's is ([`smooth_depth`] with [`SMOOTH_RADIUS`]
+/// and [`SMOOTH_BAND_MM`]): a localiser's `frame_smooth`.
+pub fn smooth_frame(depth: &mut DepthMap) {
+    smooth_depth(depth, SMOOTH_RADIUS, SMOOTH_BAND_MM);
+}
+
 /// Edge-preserving smoothing of a depth map's readings: each becomes the mean of the
 /// readings within `radius` px whose depth lies within `band` mm of its own (rounded to
 /// the map's units); holes stay holes.

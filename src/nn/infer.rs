@@ -318,6 +318,9 @@ impl Predictor {
                 t.complete_ms += tc.elapsed().as_secs_f64() * 1e3;
             }
         }
+        if self.info.train.variant.frame_smooth {
+            super::crop::smooth_frame(&mut v.depth);
+        }
         Ok(v)
     }
 

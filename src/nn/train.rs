@@ -126,7 +126,7 @@ fn load_frames(
     want_clean: bool,
     want_aerosol: bool,
     aerosol: Option<Dehazing>,
-    completion: Option<super::config::DepthCompletion>,
+    variant: &super::config::Variant,
 ) -> Result<Vec<TrainFrame>> {
     use rayon::prelude::*;
     let mut gts = std::collections::BTreeMap::new();
@@ -150,8 +150,11 @@ fn load_frames(
                 }
                 v.attention = Some(d.attention);
             }
-            if let (Some(v), Some(c)) = (aer.as_mut(), completion) {
+            if let (Some(v), Some(c)) = (aer.as_mut(), variant.depth_completion) {
                 v.depth = crate::completion::complete(&v.depth, &c.method(), Some(&v.image));
+            }
+            if let (Some(v), true) = (aer.as_mut(), variant.frame_smooth) {
+                super::crop::smooth_frame(&mut v.depth);
             }
             let size = clean
                 .as_ref()
@@ -887,6 +890,12 @@ pub fn train(
             "only a crop model (the second stage) smooths or fills its crops' depth",
         ));
     }
+    if tc.variant.frame_smooth && cfg.crop.is_some() {
+        return Err(Error::setting(
+            "variant",
+            "only a whole-frame model (a localiser) smooths the whole frame's depth; a crop model smooths its crops'",
+        ));
+    }
     let with_attention = tc.role == Role::Student && !tc.variant.no_attention;
     let in_dim = if with_attention { 10 } else { 9 };
     let distil = tc.role == Role::Student && !tc.variant.no_distill;
@@ -931,7 +940,7 @@ pub fn train(
             raw_rgb: tc.variant.no_dehaze,
             cache: cache.as_ref(),
         }),
-        tc.variant.depth_completion,
+        &tc.variant,
     )?;
     let cached = cache.as_ref().map_or(String::new(), |c| {
         let (hit, miss) = c.counts();

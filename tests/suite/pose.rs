@@ -544,12 +544,27 @@ fn a_two_stage_student_with_a_learned_dehazer_shares_it_between_its_stages() {
         s(&dehaze),
     ];
     let mut a = student.to_vec();
-    a.extend_from_slice(&["--teacher", s(&tl), "--epochs", "1"]);
+    // the localiser smooths the whole frame's aerosol depth (config.json records it)
+    a.extend_from_slice(&["--teacher", s(&tl), "--epochs", "1", "--smooth-frame-depth"]);
     train_tiny(d.path(), &sl, &a).expect_code(0);
     assert!(sl.join("dehaze/config.json").is_file());
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sl.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["train"]["variant"]["frame_smooth"], true, "{cfg}");
     let mut a = student.to_vec();
     a.extend_from_slice(&["--teacher", s(&tm), "--localiser", s(&sl)]);
     crop(&sm, &a).expect_code(0);
+    // a crop model smooths its crops, not the whole frame: refused, naming the setting
+    let mut bad = a.clone();
+    bad.push("--smooth-frame-depth");
+    let o = crop(&m("bad"), &bad);
+    o.expect_code(2);
+    assert!(
+        o.stderr.contains("--smooth-frame-depth") && o.stderr.contains("whole-frame"),
+        "{}",
+        o.stderr
+    );
+    assert!(!m("bad").exists());
     // one copy of the one dehazer: MODEL_DIR/dehaze/, which the localiser's relative
     // `dehaze` is found in (it used to fail with "dehaze/config.json: No such file")
     assert!(sm.join("dehaze/model.safetensors").is_file());
