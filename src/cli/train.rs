@@ -204,6 +204,19 @@ fn copy_dir(from: &std::path::Path, to: &std::path::Path) -> anyhow::Result<()> 
 }
 
 pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
+    // no partial output: a run refused or failed before its first checkpoint removes
+    // the model directory it made (the dehazer's copy); one with a checkpoint keeps it
+    // for --resume
+    let out = args.out.clone();
+    let made = !out.exists();
+    let result = run_checked(args, ui);
+    if result.is_err() && made && out.is_dir() && !out.join("config.json").exists() {
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    result
+}
+
+fn run_checked(args: Args, ui: Ui) -> anyhow::Result<Status> {
     let ds = Dataset::open(&args.dataset)?;
     let objects = match &args.objects {
         Some(s) => ds.resolve_objects(s)?,

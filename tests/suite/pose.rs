@@ -565,6 +565,13 @@ fn a_two_stage_student_with_a_learned_dehazer_shares_it_between_its_stages() {
         o.stderr
     );
     assert!(!m("bad").exists());
+    // a refusal after the dehazer's copy writes nothing either
+    let mut bad = student.to_vec();
+    bad.extend_from_slice(&["--teacher", s(&tm), "--points", "256"]);
+    let o = crop(&m("bad2"), &bad);
+    o.expect_code(2);
+    assert!(o.stderr.contains("--points"), "{}", o.stderr);
+    assert!(!m("bad2").exists());
     // one copy of the one dehazer: MODEL_DIR/dehaze/, which the localiser's relative
     // `dehaze` is found in (it used to fail with "dehaze/config.json: No such file")
     assert!(sm.join("dehaze/model.safetensors").is_file());
