@@ -321,6 +321,46 @@ pub struct FoggedFrame {
     pub ground: Ground,
 }
 
+/// A frame's medium in the world frame of its ground (`world_frame`): the density
+/// field around the scene's `points` (camera frame, mm) and the camera, its level drawn
+/// from `seed`, and the optical depth of every pixel through the `filled` depth. The
+/// rays go from the camera to each pixel's surface in the world frame: `optical_depth`
+/// takes the camera-to-world rotation, the one that puts the points in the field.
+#[allow(clippy::too_many_arguments)]
+fn medium(
+    filled: &[f32],
+    points: &[Vector3<f64>],
+    k: &Intrinsics,
+    size: ImageSize,
+    ground: &Ground,
+    focus_cam: Vector3<f64>,
+    p: &AerosolParams,
+    seed: u64,
+) -> (DensityField, aerosol::OpticalDepth, f64) {
+    let (rot, cam, focus) = world_frame(ground, focus_cam);
+    // the field covers the scene's points and the camera, from the ground to the plumes'
+    // rise; the voxel grows for very large scenes (≤ ~2 M voxels)
+    let (mut lo, mut hi) = (cam, cam);
+    for q in points.iter().map(|p| rot * p / 1000.0 + cam) {
+        lo = lo.inf(&q);
+        hi = hi.sup(&q);
+    }
+    let pad = 0.3;
+    let region = Region {
+        min: [lo.x - pad, lo.y - pad, 0.0],
+        max: [hi.x + pad, hi.y + pad, hi.z.max(p.plume_rise) + pad],
+    };
+    let volume: f64 = (0..3).map(|a| region.max[a] - region.min[a]).product();
+    let mut params = p.clone();
+    params.voxel = p.voxel.max((volume / 2.0e6).cbrt());
+    let mut draw = Draw::new(seed);
+    let u = draw.uniform(0.0, 1.0);
+    let level = p.density * (p.level_min.ln() + u * (p.level_max.ln() - p.level_min.ln())).exp();
+    let field = DensityField::new(&params, level, noise::hash(seed, &[11]), region, focus, cam);
+    let optical = aerosol::optical_depth(&field, &params, k, size, filled, &rot, &cam);
+    (field, optical, level)
+}
+
 /// Fogs one real frame. `depth_mm` is the real depth (0 = hole), `focus_mm` where the
 /// plumes gather (camera frame; `None`: the depth's centre).
 pub fn fog_frame(
@@ -351,27 +391,7 @@ pub fn fog_frame(
         let c = k.back_project(w as f64 / 2.0, h as f64 / 2.0, z);
         Vector3::new(c.x, c.y, c.z)
     });
-    let (rot, cam, focus) = world_frame(&ground, focus_cam);
-    // the field covers the scene's points and the camera, from the ground to the plumes'
-    // rise; the voxel grows for very large scenes (≤ ~2 M voxels)
-    let (mut lo, mut hi) = (cam, cam);
-    for q in points.iter().map(|p| rot * p / 1000.0 + cam) {
-        lo = lo.inf(&q);
-        hi = hi.sup(&q);
-    }
-    let pad = 0.3;
-    let region = Region {
-        min: [lo.x - pad, lo.y - pad, 0.0],
-        max: [hi.x + pad, hi.y + pad, hi.z.max(p.plume_rise) + pad],
-    };
-    let volume: f64 = (0..3).map(|a| region.max[a] - region.min[a]).product();
-    let mut params = p.clone();
-    params.voxel = p.voxel.max((volume / 2.0e6).cbrt());
-    let mut draw = Draw::new(seed);
-    let u = draw.uniform(0.0, 1.0);
-    let level = p.density * (p.level_min.ln() + u * (p.level_max.ln() - p.level_min.ln())).exp();
-    let field = DensityField::new(&params, level, noise::hash(seed, &[11]), region, focus, cam);
-    let optical = aerosol::optical_depth(&field, &params, k, size, &filled, &rot.transpose(), &cam);
+    let (_, optical, level) = medium(&filled, &points, k, size, &ground, focus_cam, p, seed);
     let clean: Vec<[f32; 3]> = rgb
         .data()
         .chunks_exact(3)
@@ -383,26 +403,14 @@ pub fn fog_frame(
             ]
         })
         .collect();
-    let hazy = aerosol::hazy_rgb(
-        &clean,
-        &optical.tau,
-        size,
-        &params,
-        noise::hash(seed, &[12]),
-    );
+    let hazy = aerosol::hazy_rgb(&clean, &optical.tau, size, p, noise::hash(seed, &[12]));
     let bytes: Vec<u8> = hazy
         .iter()
         .flat_map(|px| px.map(|c| (linear_to_srgb(c) * 255.0).round() as u8))
         .collect();
     let rgb = Image::from_vec(size, bytes).unwrap_or_else(|_| RgbImage::new(size));
-    let depth = aerosol::degrade_real_depth(
-        depth_mm,
-        &optical,
-        k,
-        size,
-        &params,
-        noise::hash(seed, &[16]),
-    );
+    let depth =
+        aerosol::degrade_real_depth(depth_mm, &optical, k, size, p, noise::hash(seed, &[16]));
     FoggedFrame {
         rgb,
         depth_mm: depth,
@@ -762,6 +770,59 @@ mod tests {
         assert!(!g.fitted);
         assert_eq!(g.normal, [0.0, -1.0, 0.0]);
         assert!((g.offset + 290.0).abs() < 10.0 + 1e-9, "{}", g.offset);
+    }
+
+    #[test]
+    fn every_pixel_integrates_the_medium_along_its_own_ray() {
+        // a floor seen obliquely by a camera pitched down and rolled, so that the
+        // camera-to-world rotation is far from its transpose
+        let size = ImageSize::new(64, 48);
+        let k = Intrinsics::new(60.0, 60.0, 31.5, 23.5);
+        let normal = Vector3::new(0.35, -0.8, -0.5).normalize();
+        let offset = -700.0;
+        let mut depth = vec![0f32; size.area()];
+        for v in 0..size.height {
+            for u in 0..size.width {
+                let ray = Vector3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
+                // normal · (z · ray) = offset
+                let z = offset / normal.dot(&ray);
+                depth[v * size.width + u] = if z > 0.0 {
+                    z.min(3000.0) as f32
+                } else {
+                    3000.0
+                };
+            }
+        }
+        let ground = Ground {
+            normal: normal.into(),
+            offset,
+            inliers: 1.0,
+            fitted: true,
+        };
+        let points = sample_points(&depth, &k, size, 2000);
+        let focus = k.back_project(32.0, 24.0, f64::from(depth[24 * 64 + 32]));
+        let focus = Vector3::new(focus.x, focus.y, focus.z);
+        let p = AerosolParams::default();
+        let (field, optical, _) = medium(&depth, &points, &k, size, &ground, focus, &p, 5);
+        let (rot, cam, _) = world_frame(&ground, focus);
+        let mut checked = 0;
+        for (u, v) in [(0, 0), (32, 24), (60, 8), (8, 44), (48, 40), (20, 12)] {
+            let z = f64::from(depth[v * size.width + u]);
+            let end = rot * (k.back_project(u as f64, v as f64, z).coords) / 1000.0 + cam;
+            // midpoint rule, 4,000 steps from the camera to the surface
+            let n = 4000;
+            let step = (end - cam) / n as f64;
+            let tau: f64 = (0..n)
+                .map(|i| field.at(&(cam + step * (i as f64 + 0.5))) * step.norm())
+                .sum();
+            let got = f64::from(optical.tau[v * size.width + u]);
+            assert!(
+                (got - tau).abs() <= 0.03 * tau + 1e-3,
+                "pixel ({u}, {v}): τ {got} against {tau} along its ray"
+            );
+            checked += usize::from(tau > 0.05);
+        }
+        assert!(checked >= 3, "too little medium on the rays to tell");
     }
 
     #[test]

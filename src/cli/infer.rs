@@ -471,6 +471,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             "kp_loss": !v.no_kp_loss,
             "teacher_init": pred.info.is_student() && !v.from_scratch,
             "depth_completion": v.depth_completion.map(|c| c.name()),
+            "depth_fill": pred.fill.is_some(),
         },
         "timing_ms": rep.mean,
         "frames": rep.frames,

@@ -24,6 +24,7 @@ mod synth;
 mod table;
 mod train;
 mod train_dehaze;
+mod train_fill;
 mod validate;
 
 use clap::{Parser, Subcommand};
@@ -91,6 +92,8 @@ enum Command {
     Infer(infer::Args),
     /// Train the SCANet-style dehazing network on a split's clean/aerosol pairs.
     TrainDehaze(train_dehaze::Args),
+    /// Train RA6D's depth hole filler (aerosol depth + restored RGB + attention → depth).
+    TrainFill(train_fill::Args),
     /// Spearman correlation between attention and depth error (the paper's Fig. 2).
     Correlate(correlate::Args),
     /// Attention-Guided Point clouds (10-D) and their clean twins (9-D), as PLY.
@@ -253,6 +256,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Status> {
         Command::Train(a) => train::run(a, ui),
         Command::Infer(a) => infer::run(a, ui),
         Command::TrainDehaze(a) => train_dehaze::run(a, ui),
+        Command::TrainFill(a) => train_fill::run(a, ui),
         Command::Correlate(a) => correlate::run(a, ui),
         Command::Agp(a) => agp::run(a, ui),
         Command::Quality(a) => quality::run(a, ui),

@@ -104,6 +104,9 @@ pub struct Predictor {
     dev: Device,
     objects: ObjectSet,
     dehaze: Option<Restorer>,
+    /// A two-stage student's learned depth hole filler (`MODEL_DIR/fill/`, `ra6d
+    /// train-fill`): the frame's holes filled before both stages.
+    pub fill: Option<super::fill::DepthFiller>,
     /// MeanShift settings.
     pub mean_shift: MeanShiftConfig,
     /// Fewest points labelled as an object to vote for it.
@@ -143,6 +146,8 @@ pub struct Predictor {
 
 /// The folder of a two-stage model's first stage.
 pub const LOCALISER_DIR: &str = "localiser";
+/// The folder of a two-stage student's depth hole filler.
+pub const FILL_DIR: &str = "fill";
 
 /// A frame's sensor data at full resolution: depth and RGB of the model's condition.
 struct RawFrame {
@@ -181,6 +186,16 @@ impl Predictor {
             Some(spec) if info.is_student() => Some(spec.restorer_in(&bases)?),
             _ => None,
         };
+        let fill_dir = model_dir.join(FILL_DIR);
+        let fill = if outer.is_none()
+            && info.is_student()
+            && info.net.crop.is_some()
+            && fill_dir.join("config.json").exists()
+        {
+            Some(super::fill::DepthFiller::load(&fill_dir)?)
+        } else {
+            None
+        };
         let localiser = if info.net.crop.is_some() {
             let dir = model_dir.join(LOCALISER_DIR);
             if !dir.join("config.json").exists() {
@@ -208,6 +223,7 @@ impl Predictor {
             dev,
             objects,
             dehaze,
+            fill,
             mean_shift: MeanShiftConfig::default(),
             min_points: 10,
             points: 0,
@@ -341,7 +357,28 @@ impl Predictor {
             Some(loc) => {
                 // first stage: the localiser on the whole frame
                 let tl = Instant::now();
-                let lview = loc.view(&raw, &mut t)?;
+                let mut lview = loc.view(&raw, &mut t)?;
+                let filled;
+                let raw = match &self.fill {
+                    Some(fl) => {
+                        // the holes filled once, from the localiser's restored image and
+                        // attention, for both stages
+                        let tf = Instant::now();
+                        let mut depth = raw.depth.clone();
+                        fl.fill(&mut depth, &lview.image, lview.attention.as_ref());
+                        lview.depth = depth.clone();
+                        if loc.info.train.variant.frame_smooth {
+                            super::crop::smooth_frame(&mut lview.depth);
+                        }
+                        filled = RawFrame {
+                            depth,
+                            rgb: raw.rgb.clone(),
+                        };
+                        t.complete_ms += tf.elapsed().as_secs_f64() * 1e3;
+                        &filled
+                    }
+                    None => &raw,
+                };
                 let td = t.dehaze_ms + t.complete_ms;
                 let mut lt = StageTimes::default();
                 let found = if self.oracle_centres {
@@ -351,7 +388,7 @@ impl Predictor {
                 };
                 t.localise_ms = tl.elapsed().as_secs_f64() * 1e3 - td;
                 // second stage: a metric crop around each localised object
-                let view = self.view(&raw, &mut t)?;
+                let view = self.view(raw, &mut t)?;
                 let mut found = found;
                 let mut dets = self.zoom_in(&view, &raw.rgb, &k, &found, &mut rng, &mut t);
                 for _ in 0..self.recrop {

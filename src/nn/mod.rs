@@ -5,6 +5,7 @@
 pub mod config;
 pub mod crop;
 pub mod data;
+pub mod fill;
 pub mod infer;
 pub mod model;
 pub mod net;
