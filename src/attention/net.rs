@@ -894,30 +894,13 @@ pub fn train(
 
 /// Reads a model directory (`config.json`, `model.safetensors`) onto `dev`.
 fn load_net(dir: &std::path::Path, dev: &Device) -> crate::Result<(ModelInfo, DehazeNet)> {
-    use burn::store::{ModuleSnapshot, SafetensorsStore};
     let config = dir.join("config.json");
     if let Some(e) = crate::io::wrong_model_kind(&config, "ra6d-dehaze-net") {
         return Err(e);
     }
     let info: ModelInfo = crate::dataset::bop::read_json(&config)?;
     let mut net = DehazeNet::new(&info.net, dev);
-    let weights = dir.join("model.safetensors");
-    if !weights.exists() {
-        return Err(crate::Error::io(
-            &weights,
-            std::io::Error::new(std::io::ErrorKind::NotFound, "model weights not found"),
-        ));
-    }
-    let res = net
-        .load_from(&mut SafetensorsStore::from_file(&weights))
-        .map_err(|e| crate::Error::malformed(&weights, "weights", e))?;
-    if !res.missing.is_empty() || !res.errors.is_empty() {
-        return Err(crate::Error::invalid(
-            &weights,
-            "weights",
-            format!("missing {:?}, errors {:?}", res.missing, res.errors),
-        ));
-    }
+    crate::io::read_safetensors_into(&dir.join("model.safetensors"), &mut net)?;
     Ok((info, net))
 }
 

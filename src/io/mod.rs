@@ -205,6 +205,32 @@ fn canonical_safetensors_header(path: &Path) -> std::io::Result<()> {
     std::fs::write(path, out)
 }
 
+/// Reads a burn module's weights from the safetensors file `path` into `module`: every
+/// tensor must be there and fit (an error names the file and the field `weights`).
+pub fn read_safetensors_into<M: burn::store::ModuleSnapshot>(
+    path: &Path,
+    module: &mut M,
+) -> Result<()> {
+    use burn::store::SafetensorsStore;
+    if !path.exists() {
+        return Err(Error::io(
+            path,
+            std::io::Error::new(std::io::ErrorKind::NotFound, "model weights not found"),
+        ));
+    }
+    let res = module
+        .load_from(&mut SafetensorsStore::from_file(path))
+        .map_err(|e| Error::malformed(path, "weights", e))?;
+    if !res.missing.is_empty() || !res.errors.is_empty() {
+        return Err(Error::invalid(
+            path,
+            "weights",
+            format!("missing {:?}, errors {:?}", res.missing, res.errors),
+        ));
+    }
+    Ok(())
+}
+
 /// Writes a burn module's weights as safetensors to `path` atomically (a temporary file
 /// beside it, mode 0644, then a rename), its header in key order.
 pub fn write_safetensors_atomic<M: burn::store::ModuleSnapshot>(

@@ -108,6 +108,17 @@ impl FillNet {
         }
     }
 
+    /// One frame's padded input [6, H, W] (`[h, w]` = [H, W]) → its depth (m), H × W
+    /// (empty if the backend fails).
+    pub fn predict(&self, x: Vec<f32>, [h, w]: [usize; 2], dev: &Device) -> Vec<f32> {
+        let t = Tensor::<4>::from_data(TensorData::new(x, [1, IN_CHANNELS, h, w]), dev);
+        self.forward(t)
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap_or_default()
+    }
+
     /// Inputs [B, 6, H, W] (H, W divisible by 4) → depth (m) [B, 1, H, W].
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let f0 = relu(self.e0b.forward(relu(self.e0a.forward(x))));
@@ -242,14 +253,15 @@ pub fn fill_holes(depth: &mut DepthMap, pred: &[f32], net: ImageSize) -> usize {
 /// The training target of one frame: the clean depth pooled to `net` (m), and each
 /// network pixel's weight — 0 without a clean reading; where the aerosol frame has a
 /// hole 1 (these are the pixels the filler fills), else 0.1; ×4 on the objects.
+/// `aer_share`: the aerosol frame's share of reading pixels per network pixel
+/// ([`pool_depth`]).
 pub fn targets(
     clean: &DepthMap,
-    aerosol: &DepthMap,
+    aer_share: &[f32],
     labels: &[u8],
     net: ImageSize,
 ) -> (Vec<f32>, Vec<f32>) {
     let (target, clean_share) = pool_depth(clean, net);
-    let (_, aer_share) = pool_depth(aerosol, net);
     let full = clean.size();
     let mut weight = vec![0f32; net.area()];
     for y in 0..net.height {
@@ -305,30 +317,13 @@ impl std::fmt::Debug for DepthFiller {
 
 /// Loads a filler's weights into a new [`FillNet`].
 fn load_net(dir: &std::path::Path, dev: &Device) -> crate::Result<(FillInfo, FillNet)> {
-    use burn::store::{ModuleSnapshot, SafetensorsStore};
     let config = dir.join("config.json");
     if let Some(e) = crate::io::wrong_model_kind(&config, KIND) {
         return Err(e);
     }
     let info: FillInfo = crate::dataset::bop::read_json(&config)?;
     let mut net = FillNet::new(&info.net, dev);
-    let weights = dir.join("model.safetensors");
-    if !weights.exists() {
-        return Err(crate::Error::io(
-            &weights,
-            std::io::Error::new(std::io::ErrorKind::NotFound, "model weights not found"),
-        ));
-    }
-    let res = net
-        .load_from(&mut SafetensorsStore::from_file(&weights))
-        .map_err(|e| crate::Error::malformed(&weights, "weights", e))?;
-    if !res.missing.is_empty() || !res.errors.is_empty() {
-        return Err(crate::Error::invalid(
-            &weights,
-            "weights",
-            format!("missing {:?}, errors {:?}", res.missing, res.errors),
-        ));
-    }
+    crate::io::read_safetensors_into(&dir.join("model.safetensors"), &mut net)?;
     Ok((info, net))
 }
 
@@ -352,14 +347,7 @@ impl DepthFiller {
         let net = image.size();
         let x = pad4(&inputs(depth, image, attention), net);
         let (pw, ph) = (net.width.div_ceil(4) * 4, net.height.div_ceil(4) * 4);
-        let t = Tensor::<4>::from_data(TensorData::new(x, [1, IN_CHANNELS, ph, pw]), &self.dev);
-        let out: Vec<f32> = self
-            .net
-            .forward(t)
-            .into_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .unwrap_or_default();
+        let out = self.net.predict(x, [ph, pw], &self.dev);
         if out.len() != pw * ph {
             return 0;
         }
@@ -430,17 +418,18 @@ fn load_item(
             }
         }
     }
-    let x = pad4(&inputs(&aer_depth, &d.restored, Some(&d.attention)), net);
-    let (target, weight) = targets(&clean, &aer_depth, &labels, net);
-    let (_, aer_share) = pool_depth(&aer_depth, net);
+    let input = inputs(&aer_depth, &d.restored, Some(&d.attention));
+    // the reading share is the input's second channel
+    let aer_share = &input[net.area()..2 * net.area()];
+    let (target, weight) = targets(&clean, aer_share, &labels, net);
     let object_holes = weight
         .iter()
-        .zip(&aer_share)
+        .zip(aer_share)
         .map(|(&w, &a)| w > 1.0 && a < 0.5)
         .collect();
     Ok((
         FillItem {
-            x,
+            x: pad4(&input, net),
             target: pad4(&target, net),
             weight: pad4(&weight, net),
             object_holes,
@@ -471,14 +460,7 @@ fn validate(model: &FillNet, items: &[FillItem], net: ImageSize, dev: &Device) -
     let (pw, ph) = (net.width.div_ceil(4) * 4, net.height.div_ceil(4) * 4);
     let (mut e, mut ep, mut w, mut wp, mut count) = (0.0, 0.0, 0usize, 0usize, 0usize);
     for it in items {
-        let x =
-            Tensor::<4>::from_data(TensorData::new(it.x.clone(), [1, IN_CHANNELS, ph, pw]), dev);
-        let out: Vec<f32> = model
-            .forward(x)
-            .into_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .unwrap_or_default();
+        let out = model.predict(it.x.clone(), [ph, pw], dev);
         if out.len() != pw * ph {
             continue;
         }
@@ -746,7 +728,8 @@ mod tests {
         let aer = depth(4, 2, |u, _| if u < 2 { 1000 } else { 0 });
         let mut labels = vec![0u8; 8];
         labels[3] = 1; // (3, 0) on an object
-        let (t, w) = targets(&clean, &aer, &labels, ImageSize::new(2, 1));
+        let net = ImageSize::new(2, 1);
+        let (t, w) = targets(&clean, &pool_depth(&aer, net).1, &labels, net);
         assert_eq!(t, vec![1.0, 1.0]);
         assert!((w[0] - 0.1).abs() < 1e-6, "{w:?}");
         assert!((w[1] - 4.0).abs() < 1e-6, "{w:?}");
@@ -786,7 +769,7 @@ mod tests {
         let net = ImageSize::new(8, 4);
         let img = RgbImage::new(net);
         let x = inputs(&aer, &img, None);
-        let (t, w) = targets(&clean, &aer, &[], net);
+        let (t, w) = targets(&clean, &pool_depth(&aer, net).1, &[], net);
         let xt = Tensor::<4>::from_data(TensorData::new(x, [1, IN_CHANNELS, 4, 8]), &dev);
         let tt = Tensor::<4>::from_data(TensorData::new(t, [1, 1, 4, 8]), &dev);
         let wt = Tensor::<4>::from_data(TensorData::new(w, [1, 1, 4, 8]), &dev);
