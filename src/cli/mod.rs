@@ -92,7 +92,7 @@ enum Command {
     Infer(infer::Args),
     /// Train the SCANet-style dehazing network on a split's clean/aerosol pairs.
     TrainDehaze(train_dehaze::Args),
-    /// Train RA6D's depth hole filler (aerosol depth + restored RGB + attention → depth).
+    /// Train RA6D's depth hole filler (a learned correction to push-pull interpolation).
     TrainFill(train_fill::Args),
     /// Spearman correlation between attention and depth error (the paper's Fig. 2).
     Correlate(correlate::Args),

@@ -7,8 +7,10 @@ use ra6d::nn::fill::{train, FillConfig, FillTrainOptions};
 use std::path::PathBuf;
 
 /// Train the depth hole filler of an RA6D student on the clean/aerosol pairs of a split:
-/// a small U-Net that sees the aerosol depth, the dehazer's restored RGB and its
-/// attention at the localiser's image size and learns the clean depth. At inference the
+/// a small U-Net that sees the aerosol depth, its push-pull interpolation, the dehazer's
+/// restored RGB and its attention at the localiser's image size and learns a correction
+/// to the push-pull depth towards the clean (zero at the start: an untrained filler is
+/// push-pull). At inference the
 /// student's holes take its prediction (readings are kept). Put the output in the
 /// student's model directory as `fill/` for `ra6d infer` to use it. Writes MODEL_DIR/
 /// config.json and model.safetensors after every epoch.

@@ -8,11 +8,15 @@
 //! The holes, not the noise, are what the aerosol costs.
 //!
 //! A small U-Net sees, at the localiser's image size, the frame's aerosol depth (the
-//! mean of each footprint's readings, and their share), the dehazer's restored RGB and
-//! its attention, and predicts the clean depth everywhere; it is trained on paired
-//! frames (the clean depth is the target), as the dehazer is. At inference only the
-//! holes of the full-resolution depth take its prediction (bilinear); every reading stays
-//! as the sensor measured it.
+//! mean of each footprint's readings, and their share), its push-pull interpolation
+//! ([`crate::fog::fill_holes`]), the dehazer's restored RGB and its attention, and
+//! predicts a correction to the push-pull depth; it is trained on paired frames (the
+//! clean depth is the target), as the dehazer is. Its output layer starts at zero, so
+//! that an untrained filler is push-pull, as the dehazer's correction of its prior starts
+//! at the dark channel prior: a filler that predicted the absolute depth (session 30)
+//! was far worse than push-pull on the test split's object holes (112–143 mm against
+//! 62 mm). At inference only the holes of the full-resolution depth take its prediction
+//! (bilinear); every reading stays as the sensor measured it.
 
 use crate::image::{DepthMap, FloatMap, ImageSize, RgbImage};
 use burn::module::Module;
@@ -24,10 +28,10 @@ use serde::{Deserialize, Serialize};
 
 /// `kind` of a filler's `config.json`.
 pub const KIND: &str = "ra6d-depth-fill";
-/// Input channels: depth (m), reading share, RGB, attention.
-pub const IN_CHANNELS: usize = 6;
-/// Depth (m) the output starts from (its bias), about the benchmark's mean distance.
-const DEPTH_PRIOR_M: f32 = 0.8;
+/// Input channels: depth (m), reading share, RGB, attention, push-pull depth (m).
+pub const IN_CHANNELS: usize = 7;
+/// The input channel of the push-pull depth, to which the network's output is added.
+const PUSH_PULL: usize = 6;
 
 /// Widths of the filler (saved in its `config.json`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -86,11 +90,10 @@ impl FillNet {
     /// A freshly initialised filler.
     pub fn new(cfg: &FillConfig, dev: &Device) -> Self {
         let w = cfg.width;
-        let mut out = Conv2dConfig::new([w, 1], [1, 1]).init(dev);
-        out.bias = Some(burn::module::Param::from_tensor(Tensor::from_data(
-            TensorData::new(vec![DEPTH_PRIOR_M], [1]),
-            dev,
-        )));
+        // the correction starts at zero: the untrained filler is push-pull
+        let out = Conv2dConfig::new([w, 1], [1, 1])
+            .with_initializer(burn::nn::Initializer::Zeros)
+            .init(dev);
         FillNet {
             e0a: conv(IN_CHANNELS, w, 1, 1, dev),
             e0b: conv(w, w, 1, 1, dev),
@@ -108,7 +111,7 @@ impl FillNet {
         }
     }
 
-    /// One frame's padded input [6, H, W] (`[h, w]` = [H, W]) → its depth (m), H × W
+    /// One frame's padded input [7, H, W] (`[h, w]` = [H, W]) → its depth (m), H × W
     /// (empty if the backend fails).
     pub fn predict(&self, x: Vec<f32>, [h, w]: [usize; 2], dev: &Device) -> Vec<f32> {
         let t = Tensor::<4>::from_data(TensorData::new(x, [1, IN_CHANNELS, h, w]), dev);
@@ -119,8 +122,10 @@ impl FillNet {
             .unwrap_or_default()
     }
 
-    /// Inputs [B, 6, H, W] (H, W divisible by 4) → depth (m) [B, 1, H, W].
+    /// Inputs [B, 7, H, W] (H, W divisible by 4) → depth (m) [B, 1, H, W]: the
+    /// push-pull channel plus the learned correction.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let push_pull = x.clone().narrow(1, PUSH_PULL, 1);
         let f0 = relu(self.e0b.forward(relu(self.e0a.forward(x))));
         let f1 = relu(self.e1b.forward(relu(self.e1a.forward(f0.clone()))));
         let mut z = relu(self.e2a.forward(f1.clone()));
@@ -131,7 +136,7 @@ impl FillNet {
         let y1 = relu(self.d1.forward(Tensor::cat(vec![y1, f1], 1)));
         let y0 = relu(self.u0.forward(y1));
         let y0 = relu(self.d0.forward(Tensor::cat(vec![y0, f0], 1)));
-        self.out.forward(y0)
+        push_pull + self.out.forward(y0)
     }
 }
 
@@ -191,9 +196,9 @@ pub fn pool_depth(depth: &DepthMap, net: ImageSize) -> (Vec<f32>, Vec<f32>) {
     (mean, share)
 }
 
-/// The filler's input [6, H, W] for one frame: its depth (full resolution), and the
+/// The filler's input [7, H, W] for one frame: its depth (full resolution), the
 /// restored RGB and attention at the network size `image.size()` (attention 0 where
-/// absent).
+/// absent), and the pooled depth's push-pull interpolation.
 pub fn inputs(depth: &DepthMap, image: &RgbImage, attention: Option<&FloatMap>) -> Vec<f32> {
     let net = image.size();
     let (mean, share) = pool_depth(depth, net);
@@ -213,6 +218,7 @@ pub fn inputs(depth: &DepthMap, image: &RgbImage, attention: Option<&FloatMap>) 
         Some(a) if a.size() == net => x.extend_from_slice(a.data()),
         _ => x.extend(std::iter::repeat_n(0.0, n)),
     }
+    x.extend(crate::fog::fill_holes(&mean, net));
     x
 }
 
@@ -464,19 +470,16 @@ fn validate(model: &FillNet, items: &[FillItem], net: ImageSize, dev: &Device) -
         if out.len() != pw * ph {
             continue;
         }
-        // the unpadded aerosol depth channel, push-pull filled
-        let mean: Vec<f32> = (0..net.height)
-            .flat_map(|v| it.x[v * pw..v * pw + net.width].iter().copied())
-            .collect();
-        let pp = crate::fog::fill_holes(&mean, net);
-        for (i, (&hole, &push)) in it.object_holes.iter().zip(&pp).enumerate() {
+        // the unpadded push-pull channel
+        let pp = &it.x[PUSH_PULL * pw * ph..];
+        for (i, &hole) in it.object_holes.iter().enumerate() {
             if !hole {
                 continue;
             }
             let (v, u) = (i / net.width, i % net.width);
             let truth = f64::from(it.target[v * pw + u]);
             let a = (f64::from(out[v * pw + u]) - truth).abs() * 1000.0;
-            let b = (f64::from(push) - truth).abs() * 1000.0;
+            let b = (f64::from(pp[v * pw + u]) - truth).abs() * 1000.0;
             e += a;
             ep += b;
             w += usize::from(a <= 20.0);
@@ -752,7 +755,32 @@ mod tests {
     }
 
     #[test]
-    fn a_tiny_filler_learns_a_plane_and_fills_from_its_saved_weights() {
+    fn an_untrained_filler_is_push_pull() {
+        let dev = Device::flex();
+        let cfg = FillConfig {
+            width: 4,
+            image_scale: 0.25,
+        };
+        let model = FillNet::new(&cfg, &dev);
+        // 32×16 frame → 8×4 network: a ramp in depth, a hole in the middle
+        let aer = depth(32, 16, |u, v| {
+            if (12..20).contains(&u) && (4..12).contains(&v) {
+                0
+            } else {
+                900 + 10 * u as u16
+            }
+        });
+        let net = ImageSize::new(8, 4);
+        let x = inputs(&aer, &RgbImage::new(net), None);
+        let (mean, _) = pool_depth(&aer, net);
+        let want = crate::fog::fill_holes(&mean, net);
+        assert_eq!(&x[PUSH_PULL * net.area()..], &want[..]);
+        let out = model.predict(x, [4, 8], &dev);
+        assert_eq!(out, want, "the correction starts at exactly zero");
+    }
+
+    #[test]
+    fn a_tiny_filler_learns_what_push_pull_misses_and_fills_from_its_saved_weights() {
         use burn::optim::{AdamConfig, GradientsParams};
         let base = Device::flex();
         base.seed(5);
@@ -763,18 +791,24 @@ mod tests {
         };
         let mut model = FillNet::new(&cfg, &dev);
         let mut optim = AdamConfig::new().init();
-        // 32×16 frame → 8×4 network: a plane at 1.2 m, its right half missing
-        let clean = depth(32, 16, |_, _| 1200);
+        // 32×16 frame → 8×4 network: a wall at 1.2 m on the left, a white box at 1.0 m on
+        // the right whose depth the aerosol lost; push-pull fills it from the wall
+        let clean = depth(32, 16, |u, _| if u < 16 { 1200 } else { 1000 });
         let aer = depth(32, 16, |u, _| if u < 16 { 1200 } else { 0 });
         let net = ImageSize::new(8, 4);
-        let img = RgbImage::new(net);
+        let mut img = RgbImage::new(net);
+        for v in 0..4 {
+            for u in 4..8 {
+                img.pixel_mut(u, v).copy_from_slice(&[255, 255, 255]);
+            }
+        }
         let x = inputs(&aer, &img, None);
         let (t, w) = targets(&clean, &pool_depth(&aer, net).1, &[], net);
         let xt = Tensor::<4>::from_data(TensorData::new(x, [1, IN_CHANNELS, 4, 8]), &dev);
         let tt = Tensor::<4>::from_data(TensorData::new(t, [1, 1, 4, 8]), &dev);
         let wt = Tensor::<4>::from_data(TensorData::new(w, [1, 1, 4, 8]), &dev);
         let (mut first, mut last) = (0.0, 0.0);
-        for step in 0..150 {
+        for step in 0..200 {
             let pred = model.forward(xt.clone());
             let loss = ((pred - tt.clone()).abs() * wt.clone()).sum() / wt.clone().sum();
             let l = f64::from(loss.clone().into_scalar::<f32>());
@@ -785,8 +819,8 @@ mod tests {
             let grads = GradientsParams::from_grads(loss.backward(), &model);
             model = optim.step(3e-3, model, grads);
         }
-        // the output starts at 0.8 m: 0.4 m off; the bound leaves room for any draw
-        assert!(first > 0.2 && last < 0.05, "loss {first} → {last}");
+        // push-pull is 0.2 m off on the box (weight 1 against the wall's 0.1): ~0.18 m
+        assert!(first > 0.1 && last < 0.03, "loss {first} → {last}");
         let dir = tempfile::tempdir().unwrap();
         let info = FillInfo {
             kind: KIND.to_string(),
@@ -804,7 +838,7 @@ mod tests {
         for v in 0..16 {
             assert_eq!(d.raw.get(3, v), 1200, "a reading is kept");
             let z = f64::from(d.raw.get(25, v));
-            assert!((z - 1200.0).abs() < 60.0, "filled {z} mm, want 1200 ± 60");
+            assert!((z - 1000.0).abs() < 60.0, "filled {z} mm, want 1000 ± 60");
         }
     }
 
