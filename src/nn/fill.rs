@@ -688,6 +688,12 @@ mod tests {
     use super::*;
     use crate::image::Image;
 
+    /// A filler small enough for a test.
+    const TINY: FillConfig = FillConfig {
+        width: 4,
+        image_scale: 0.25,
+    };
+
     fn depth(w: usize, h: usize, f: impl Fn(usize, usize) -> u16) -> DepthMap {
         let mut raw = Image::<u16, 1>::new(ImageSize::new(w, h));
         for v in 0..h {
@@ -741,10 +747,7 @@ mod tests {
     #[test]
     fn the_network_runs_at_the_net_size() {
         let dev = Device::flex();
-        let cfg = FillConfig {
-            width: 4,
-            image_scale: 0.25,
-        };
+        let cfg = TINY;
         let net = FillNet::new(&cfg, &dev);
         let x = Tensor::<4>::zeros([2, IN_CHANNELS, 12, 16], &dev);
         assert_eq!(net.forward(x).dims(), [2, 1, 12, 16]);
@@ -757,10 +760,7 @@ mod tests {
     #[test]
     fn an_untrained_filler_is_push_pull() {
         let dev = Device::flex();
-        let cfg = FillConfig {
-            width: 4,
-            image_scale: 0.25,
-        };
+        let cfg = TINY;
         let model = FillNet::new(&cfg, &dev);
         // 32×16 frame → 8×4 network: a ramp in depth, a hole in the middle
         let aer = depth(32, 16, |u, v| {
@@ -785,10 +785,7 @@ mod tests {
         let base = Device::flex();
         base.seed(5);
         let dev = base.autodiff();
-        let cfg = FillConfig {
-            width: 4,
-            image_scale: 0.25,
-        };
+        let cfg = TINY;
         let mut model = FillNet::new(&cfg, &dev);
         let mut optim = AdamConfig::new().init();
         // 32×16 frame → 8×4 network: a wall at 1.2 m on the left, a white box at 1.0 m on
