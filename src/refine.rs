@@ -63,6 +63,15 @@ pub struct RefineConfig {
     /// refinement; the default here and in `ra6d refine`; `infer --refine` uses 24).
     #[serde(default)]
     pub hypotheses: usize,
+    /// The trust region: a refined pose whose translation (the model origin) moved more
+    /// than this fraction of the diameter from the estimate's is not taken (the estimate keeps its pose), however
+    /// well it fits; 0: no limit. A local refinement that carries an object further has
+    /// left its basin for another surface: on the development seeds the refinement broke
+    /// 28 of the teacher's right glue-bottle estimates, moving them a median 0.59 d (up to
+    /// 21 d), while every estimate it mended moved at most 0.17 d (docs/results.md,
+    /// "Session 33"). Models of earlier sidecars read as 0.
+    #[serde(default)]
+    pub max_shift: f64,
 }
 
 /// What one free-space violation costs in [`Fit::score`], in inliers. Chosen on the
@@ -85,6 +94,7 @@ impl Default for RefineConfig {
             kernel: Kernel::Tukey,
             min_points: 30,
             hypotheses: 0,
+            max_shift: 0.2,
         }
     }
 }
@@ -634,7 +644,9 @@ pub fn refine(
             }
         }
     }
-    let accepted = after.better_than(&before);
+    let shift = (cur.t - pose.t).norm();
+    let within = cfg.max_shift <= 0.0 || shift <= cfg.max_shift * model.diameter;
+    let accepted = within && after.better_than(&before);
     Refined {
         pose: if accepted { cur } else { *pose },
         accepted,
@@ -876,6 +888,47 @@ mod tests {
         let r = refine(&model, &gt, &f, &RefineConfig::default());
         let err = crate::metrics::add(&r.pose, &gt, &mesh.vertices);
         assert!(err < 1.0, "ADD from the GT pose: {err:.3} mm");
+    }
+
+    #[test]
+    fn a_refinement_that_moves_past_the_trust_region_keeps_the_estimate() {
+        let (mesh, gt, depth, k) = scene();
+        let model = RefineModel::new(&mesh, mesh.diameter(), 1500, 1).unwrap();
+        let f = RefineFrame {
+            depth: &depth,
+            k: &k,
+            reliability: None,
+        };
+        // 10.8 mm off: the refinement must move the centre about that far back
+        let shift = Vector3::new(6.0, -4.0, 8.0);
+        let off = Pose::new(gt.r, gt.t + shift);
+        let free = refine(
+            &model,
+            &off,
+            &f,
+            &RefineConfig {
+                max_shift: 0.0,
+                ..RefineConfig::default()
+            },
+        );
+        assert!(free.accepted);
+        assert!((free.pose.t - gt.t).norm() < 1.0);
+        // a region of half that radius: the fit is better, but the move too far
+        let tight = refine(
+            &model,
+            &off,
+            &f,
+            &RefineConfig {
+                max_shift: 0.5 * shift.norm() / model.diameter,
+                ..RefineConfig::default()
+            },
+        );
+        assert!(!tight.accepted);
+        assert_eq!(tight.pose, off);
+        assert!(tight.after.better_than(&tight.before));
+        // the default region (0.2 d) holds this move
+        assert!(0.2 * model.diameter > shift.norm());
+        assert!(refine(&model, &off, &f, &RefineConfig::default()).accepted);
     }
 
     #[test]

@@ -68,6 +68,11 @@ pub struct Args {
     /// within ~15° it costs accuracy (docs/benchmarks.md). 0: a local refinement.
     #[arg(long, default_value_t = 0, value_parser = super::range::hypotheses)]
     hypotheses: usize,
+    /// The trust region, a fraction of the diameter: a refined pose whose translation
+    /// moved further from the estimate's is not taken (the estimate keeps its pose); 0:
+    /// no limit (docs/results.md, "Session 33").
+    #[arg(long, default_value_t = 0.2)]
+    max_shift: f64,
     /// Refine only part I of N of the images (the split's image k, in (scene, image)
     /// order, when k mod N = I; estimates for images the split lacks go with part 0); the
     /// sidecar records the shard, and `ra6d merge` combines the N parts (docs/scaling.md).
@@ -162,6 +167,12 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             args.levels
         )));
     }
+    if !(args.max_shift.is_finite() && args.max_shift >= 0.0) {
+        anyhow::bail!(ra6d::Error::Usage(format!(
+            "--max-shift: expected a fraction of the diameter >= 0, got {}",
+            args.max_shift
+        )));
+    }
     if args.iterations == 0 || args.samples < 10 {
         anyhow::bail!(ra6d::Error::Usage(
             "--iterations: at least 1; --samples: at least 10".into()
@@ -176,6 +187,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
             KernelArg::OneSided => Kernel::OneSided,
         },
         hypotheses: args.hypotheses,
+        max_shift: args.max_shift,
         ..RefineConfig::default()
     };
     ui.info(format!(
