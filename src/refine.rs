@@ -60,16 +60,16 @@ pub struct RefineConfig {
     /// (icosahedral): every rotation lies within about 90°, 63° or 45° of one of them — at the estimate's
     /// translation; each gets the coarsest width's steps, the [`SEARCH_KEEP`] that then fit
     /// best at the finest width the whole schedule. 0: the estimate alone (a local
-    /// refinement; the default here and in `ra6d refine`; `infer --refine` uses 24).
+    /// refinement; the default in `ra6d refine` and `infer --refine` since session 25).
     #[serde(default)]
     pub hypotheses: usize,
     /// The trust region: a refined pose whose translation (the model origin) moved more
-    /// than this fraction of the diameter from the estimate's is not taken (the estimate keeps its pose), however
-    /// well it fits; 0: no limit. A local refinement that carries an object further has
-    /// left its basin for another surface: on the development seeds the refinement broke
-    /// 28 of the teacher's right glue-bottle estimates, moving them a median 0.59 d (up to
-    /// 21 d), while every estimate it mended moved at most 0.17 d (docs/results.md,
-    /// "Session 33"). Models of earlier sidecars read as 0.
+    /// than this fraction of the diameter from the estimate's is not taken, however well
+    /// it fits (the estimate keeps its pose); 0: no limit. A local refinement that carries
+    /// an object further has left its basin for another surface: on the development seeds
+    /// the refinement broke 28 of the teacher's right glue-bottle estimates, moving them a
+    /// median 0.59 d (up to 21 d), while every estimate it mended moved at most 0.17 d
+    /// (docs/results.md, "Session 33"). Configurations recorded before it read as 0.
     #[serde(default)]
     pub max_shift: f64,
 }
