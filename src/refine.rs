@@ -829,55 +829,75 @@ mod tests {
     use crate::image::{Image, ImageSize};
     use crate::metrics::ModelPoints as ModelPointsOf;
 
-    /// A 60 mm cube at 600 mm, rotated so that three faces show, on a plane at 700 mm.
-    fn scene() -> (Mesh, Pose, DepthMap, Intrinsics) {
-        box_scene([60.0, 60.0, 60.0])
+    /// A box rendered into a depth map, its ground-truth pose, and the refinement's model
+    /// of it.
+    struct Fixture {
+        mesh: Mesh,
+        gt: Pose,
+        depth: DepthMap,
+        k: Intrinsics,
+        model: RefineModel,
     }
 
-    /// A box of `size` mm at 600 mm, rotated so that three faces show, on a plane at 700 mm.
-    fn box_scene(size: [f64; 3]) -> (Mesh, Pose, DepthMap, Intrinsics) {
-        let mesh = crate::synth::meshes::box_mesh(size, [200, 200, 200]);
-        let gt = Pose::new(
-            *Rotation3::from_euler_angles(0.5, 0.6, 0.2).matrix(),
-            Vector3::new(10.0, -5.0, 600.0),
-        );
-        let size = ImageSize::new(160, 120);
-        let k = Intrinsics::new(200.0, 200.0, 80.0, 60.0);
-        let inst = crate::synth::render::Instance {
-            mesh: &mesh,
-            materials: &[],
-            default_material: crate::synth::meshes::MaterialKind::Matte,
-            pose: gt,
-            id: 1,
-        };
-        let g = crate::synth::render::rasterize(&[inst], &k, size);
-        let raw: Vec<u16> = g
-            .depth
-            .iter()
-            .map(|z| if *z > 0.0 { z.round() as u16 } else { 700 })
-            .collect();
-        (
-            mesh,
-            gt,
-            DepthMap::new(Image::from_vec(size, raw).unwrap(), 1.0),
-            k,
-        )
+    impl Fixture {
+        /// A 60 mm cube, its model `samples` surface points.
+        fn cube(samples: usize) -> Self {
+            Self::new([60.0, 60.0, 60.0], samples)
+        }
+
+        /// A box of `size` mm at 600 mm, rotated so that three faces show, on a plane at
+        /// 700 mm; its model `samples` surface points.
+        fn new(size: [f64; 3], samples: usize) -> Self {
+            let mesh = crate::synth::meshes::box_mesh(size, [200, 200, 200]);
+            let gt = Pose::new(
+                *Rotation3::from_euler_angles(0.5, 0.6, 0.2).matrix(),
+                Vector3::new(10.0, -5.0, 600.0),
+            );
+            let size = ImageSize::new(160, 120);
+            let k = Intrinsics::new(200.0, 200.0, 80.0, 60.0);
+            let inst = crate::synth::render::Instance {
+                mesh: &mesh,
+                materials: &[],
+                default_material: crate::synth::meshes::MaterialKind::Matte,
+                pose: gt,
+                id: 1,
+            };
+            let g = crate::synth::render::rasterize(&[inst], &k, size);
+            let raw: Vec<u16> = g
+                .depth
+                .iter()
+                .map(|z| if *z > 0.0 { z.round() as u16 } else { 700 })
+                .collect();
+            let depth = DepthMap::new(Image::from_vec(size, raw).unwrap(), 1.0);
+            let model = RefineModel::new(&mesh, mesh.diameter(), samples, 1).unwrap();
+            Self {
+                mesh,
+                gt,
+                depth,
+                k,
+                model,
+            }
+        }
+
+        /// The depth map as a frame without reliability.
+        fn frame(&self) -> RefineFrame<'_> {
+            RefineFrame {
+                depth: &self.depth,
+                k: &self.k,
+                reliability: None,
+            }
+        }
     }
 
     #[test]
     fn recovers_an_offset_pose_and_keeps_a_right_one() {
-        let (mesh, gt, depth, k) = scene();
-        let model = RefineModel::new(&mesh, mesh.diameter(), 1500, 1).unwrap();
-        let f = RefineFrame {
-            depth: &depth,
-            k: &k,
-            reliability: None,
-        };
+        let x = Fixture::cube(1500);
+        let (mesh, gt, model, f) = (&x.mesh, x.gt, &x.model, x.frame());
         let off = Pose::new(
             *Rotation3::from_euler_angles(0.08, -0.05, 0.06).matrix() * gt.r,
             gt.t + Vector3::new(6.0, -4.0, 8.0),
         );
-        let r = refine(&model, &off, &f, &RefineConfig::default());
+        let r = refine(model, &off, &f, &RefineConfig::default());
         assert!(r.accepted);
         // depth is rounded to 1 mm: the pose comes back to well under that
         let err = crate::metrics::add(&r.pose, &gt, &mesh.vertices);
@@ -885,25 +905,20 @@ mod tests {
         assert!(err < 1.0, "ADD {err0:.2} mm → {err:.3} mm");
         assert!(r.after.inliers > r.before.inliers);
         // the right pose stays right (refined or kept)
-        let r = refine(&model, &gt, &f, &RefineConfig::default());
+        let r = refine(model, &gt, &f, &RefineConfig::default());
         let err = crate::metrics::add(&r.pose, &gt, &mesh.vertices);
         assert!(err < 1.0, "ADD from the GT pose: {err:.3} mm");
     }
 
     #[test]
     fn a_refinement_that_moves_past_the_trust_region_keeps_the_estimate() {
-        let (mesh, gt, depth, k) = scene();
-        let model = RefineModel::new(&mesh, mesh.diameter(), 1500, 1).unwrap();
-        let f = RefineFrame {
-            depth: &depth,
-            k: &k,
-            reliability: None,
-        };
+        let x = Fixture::cube(1500);
+        let (gt, model, f) = (x.gt, &x.model, x.frame());
         // 10.8 mm off: the refinement must move the centre about that far back
         let shift = Vector3::new(6.0, -4.0, 8.0);
         let off = Pose::new(gt.r, gt.t + shift);
         let free = refine(
-            &model,
+            model,
             &off,
             &f,
             &RefineConfig {
@@ -915,7 +930,7 @@ mod tests {
         assert!((free.pose.t - gt.t).norm() < 1.0);
         // a region of half that radius: the fit is better, but the move too far
         let tight = refine(
-            &model,
+            model,
             &off,
             &f,
             &RefineConfig {
@@ -928,21 +943,20 @@ mod tests {
         assert!(tight.after.better_than(&tight.before));
         // the default region (0.2 d) holds this move
         assert!(0.2 * model.diameter > shift.norm());
-        assert!(refine(&model, &off, &f, &RefineConfig::default()).accepted);
+        assert!(refine(model, &off, &f, &RefineConfig::default()).accepted);
     }
 
     #[test]
     fn reliability_zero_everywhere_changes_nothing() {
-        let (mesh, gt, depth, k) = scene();
-        let model = RefineModel::new(&mesh, mesh.diameter(), 800, 1).unwrap();
-        let zero = FloatMap::new(depth.size());
+        let x = Fixture::cube(800);
+        let zero = FloatMap::new(x.depth.size());
         let f = RefineFrame {
-            depth: &depth,
-            k: &k,
             reliability: Some(&zero),
+            ..x.frame()
         };
+        let (gt, model) = (x.gt, &x.model);
         let off = Pose::new(gt.r, gt.t + Vector3::new(5.0, 0.0, 0.0));
-        let r = refine(&model, &off, &f, &RefineConfig::default());
+        let r = refine(model, &off, &f, &RefineConfig::default());
         assert_eq!(r.pose, off);
         assert!(!r.accepted);
     }
@@ -1006,17 +1020,12 @@ mod tests {
 
     #[test]
     fn a_pose_in_front_of_what_the_camera_sees_pays_for_each_sample_seen_through() {
-        let (mesh, gt, depth, k) = scene();
-        let model = RefineModel::new(&mesh, mesh.diameter(), 1500, 1).unwrap();
-        let f = RefineFrame {
-            depth: &depth,
-            k: &k,
-            reliability: None,
-        };
+        let x = Fixture::cube(1500);
+        let (gt, model, f) = (x.gt, &x.model, x.frame());
         let c = 5.0;
         let at = |p: &Pose| {
-            let scene = SceneCloud::around(&model, p, &f).unwrap();
-            fit_in(&model, p, &f, &scene, c)
+            let scene = SceneCloud::around(model, p, &f).unwrap();
+            fit_in(model, p, &f, &scene, c)
         };
         let right = at(&gt);
         assert!(right.observed > 100 && right.violations == 0, "{right:?}");
@@ -1034,13 +1043,8 @@ mod tests {
     #[test]
     fn the_global_search_recovers_a_rotation_far_from_the_estimate() {
         // a 70 × 40 × 20 mm box: only its 180° turns about its axes look the same
-        let (mesh, gt, depth, k) = box_scene([70.0, 40.0, 20.0]);
-        let model = RefineModel::new(&mesh, mesh.diameter(), 1500, 1).unwrap();
-        let f = RefineFrame {
-            depth: &depth,
-            k: &k,
-            reliability: None,
-        };
+        let x = Fixture::new([70.0, 40.0, 20.0], 1500);
+        let (mesh, gt, model, f) = (&x.mesh, x.gt, &x.model, x.frame());
         let pts = ModelPointsOf::new(mesh.vertices.clone());
         // 110° off about a tilted axis, the centre 5 mm off
         let axis = nalgebra::Unit::new_normalize(Vector3::new(0.3, 1.0, -0.4));
@@ -1048,9 +1052,9 @@ mod tests {
             *Rotation3::from_axis_angle(&axis, 110f64.to_radians()).matrix() * gt.r,
             gt.t + Vector3::new(5.0, 3.0, -4.0),
         );
-        let local = refine(&model, &off, &f, &RefineConfig::default());
+        let local = refine(model, &off, &f, &RefineConfig::default());
         let global = refine(
-            &model,
+            model,
             &off,
             &f,
             &RefineConfig {
