@@ -944,6 +944,12 @@ impl Dehazer {
     /// Restores one image: restored RGB and attention map. The image is padded by edge
     /// replication to a multiple of 4 and cropped back.
     pub fn run(&self, img: &crate::image::RgbImage) -> super::Dehazed {
+        self.run_coarse(img).dehazed
+    }
+
+    /// [`Dehazer::run`], keeping what a finer image of the same frame can be restored
+    /// with ([`Coarse::finer`]): the physics output's transmission, airlight and residual.
+    pub fn run_coarse(&self, img: &crate::image::RgbImage) -> Coarse {
         let (w, h) = (img.width(), img.height());
         let (pw, ph) = (w.div_ceil(4) * 4, h.div_ceil(4) * 4);
         let mut x = vec![0f32; 3 * pw * ph];
@@ -955,10 +961,11 @@ impl Dehazer {
                 }
             }
         }
-        let t = Tensor::<4>::from_data(TensorData::new(x, [1, 3, ph, pw]), &self.dev);
+        let t = Tensor::<4>::from_data(TensorData::new(x.clone(), [1, 3, ph, pw]), &self.dev);
         let physics = self.info.net.output == Output::Physics;
         let a = super::priors::dark_channel_airlight(img);
-        let air = (physics && self.info.net.airlight == Airlight::DarkChannel)
+        let given_air = physics && self.info.net.airlight == Airlight::DarkChannel;
+        let air = given_air
             .then(|| Tensor::<4>::from_data(TensorData::new(a.to_vec(), [1, 3, 1, 1]), &self.dev));
         let prior = (physics && self.info.net.transmission_prior == TransmissionPrior::DarkChannel)
             .then(|| {
@@ -976,22 +983,20 @@ impl Dehazer {
                 Tensor::<4>::from_data(TensorData::new(padded, [1, 1, ph, pw]), &self.dev)
             });
         let o = self.net.forward(t, air, prior);
-        let r: Vec<f32> = o
-            .restored
-            .into_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .unwrap_or_default();
-        let m: Vec<f32> = o
-            .attention
-            .into_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .unwrap_or_default();
+        let host = |t: Tensor<4>| -> Vec<f32> {
+            t.into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .unwrap_or_default()
+        };
+        let r = host(o.restored);
+        let m = host(o.attention);
+        let tr = o.transmission.map(host);
         let size = img.size();
         let mut restored = crate::image::RgbImage::new(size);
         let mut attention = crate::image::FloatMap::new(size);
-        if r.len() == 3 * pw * ph && m.len() == pw * ph {
+        let ok = r.len() == 3 * pw * ph && m.len() == pw * ph;
+        if ok {
             for v in 0..h {
                 for u in 0..w {
                     let p = restored.pixel_mut(u, v);
@@ -1002,11 +1007,115 @@ impl Dehazer {
                 }
             }
         }
-        super::Dehazed {
+        // the physics parts: J = (I − A) / t̂ + A + δ, so δ = J − (I − A) / t̂ − A
+        let parts = match tr {
+            Some(tr) if ok && given_air && tr.len() == pw * ph => {
+                let mut transmission = crate::image::FloatMap::new(size);
+                let mut residual = [(); 3].map(|_| crate::image::FloatMap::new(size));
+                for v in 0..h {
+                    for u in 0..w {
+                        let tv = tr[v * pw + u];
+                        transmission.set(u, v, tv);
+                        for (c, res) in residual.iter_mut().enumerate() {
+                            let i = (c * ph + v) * pw + u;
+                            res.set(u, v, r[i] - (x[i] - a[c]) / tv - a[c]);
+                        }
+                    }
+                }
+                Some(Parts {
+                    transmission,
+                    residual,
+                })
+            }
+            _ => None,
+        };
+        Coarse {
+            dehazed: super::Dehazed {
+                restored,
+                attention,
+                airlight: [0.0; 3],
+            },
+            airlight: a,
+            parts,
+        }
+    }
+}
+
+/// A restoration at a coarse scale, and what restores the same frame at a finer one.
+#[derive(Debug, Clone)]
+pub struct Coarse {
+    /// The restoration at the coarse scale.
+    pub dehazed: super::Dehazed,
+    airlight: [f32; 3],
+    parts: Option<Parts>,
+}
+
+/// The physics output's smooth parts at the coarse scale.
+#[derive(Debug, Clone)]
+struct Parts {
+    transmission: crate::image::FloatMap,
+    residual: [crate::image::FloatMap; 3],
+}
+
+/// Bilinear sample of `map` at the centre of pixel `(u, v)` of an image `f` times finer
+/// (pixel centres aligned, edges clamped).
+fn sample_finer(map: &crate::image::FloatMap, f: f32, u: usize, v: usize) -> f32 {
+    let (w, h) = (map.width(), map.height());
+    let x = ((u as f32 + 0.5) / f - 0.5).clamp(0.0, (w - 1) as f32);
+    let y = ((v as f32 + 0.5) / f - 0.5).clamp(0.0, (h - 1) as f32);
+    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+    let (ax, ay) = (x - x0 as f32, y - y0 as f32);
+    let top = map.get(x0, y0) * (1.0 - ax) + map.get(x1, y0) * ax;
+    let bottom = map.get(x0, y1) * (1.0 - ax) + map.get(x1, y1) * ax;
+    top * (1.0 - ay) + bottom * ay
+}
+
+impl Coarse {
+    /// The same frame restored at a finer scale, without another pass of the network:
+    /// `fine` is the frame at an integer multiple of the coarse image's size; its pixels
+    /// are restored with the coarse pass's transmission and residual (both smooth in a
+    /// medium) sampled bilinearly, and the same airlight: J = (I − A) / t̂ + A + δ. The
+    /// attention is the coarse map's, sampled the same way. `None` when the model's
+    /// output is not the physics one with a given airlight, or the sizes are not an
+    /// integer multiple.
+    pub fn finer(&self, fine: &crate::image::RgbImage) -> Option<super::Dehazed> {
+        let parts = self.parts.as_ref()?;
+        let (cw, ch) = (
+            self.dehazed.restored.width(),
+            self.dehazed.restored.height(),
+        );
+        let f = fine.width().checked_div(cw).unwrap_or(0);
+        if f == 0 || fine.width() != cw * f || fine.height() != ch * f {
+            return None;
+        }
+        let ff = f as f32;
+        let size = fine.size();
+        let mut restored = crate::image::RgbImage::new(size);
+        let mut attention = crate::image::FloatMap::new(size);
+        for v in 0..fine.height() {
+            for u in 0..fine.width() {
+                let t = sample_finer(&parts.transmission, ff, u, v);
+                let src: [u8; 3] = [0, 1, 2].map(|c| fine.pixel(u, v)[c]);
+                let p = restored.pixel_mut(u, v);
+                for c in 0..3 {
+                    let a = self.airlight[c];
+                    let d = sample_finer(&parts.residual[c], ff, u, v);
+                    let j = (f32::from(src[c]) / 255.0 - a) / t + a + d;
+                    p[c] = (j.clamp(0.0, 1.0) * 255.0).round() as u8;
+                }
+                attention.set(
+                    u,
+                    v,
+                    sample_finer(&self.dehazed.attention, ff, u, v).clamp(0.0, 1.0),
+                );
+            }
+        }
+        Some(super::Dehazed {
             restored,
             attention,
             airlight: [0.0; 3],
-        }
+        })
     }
 }
 
@@ -1238,6 +1347,115 @@ mod tests {
             .max()
             .unwrap();
         assert!(worst <= 1, "largest difference {worst} (8-bit)");
+    }
+
+    /// An untrained dehazer of `cfg`, in memory.
+    fn dehazer(cfg: NetConfig) -> Dehazer {
+        let dev = Device::flex();
+        Dehazer {
+            net: DehazeNet::new(&cfg, &dev),
+            dev,
+            info: ModelInfo {
+                kind: "ra6d-dehaze-net".into(),
+                net: cfg,
+                train: TrainConfig::default(),
+                data: String::new(),
+                epochs_done: 0,
+                losses: Vec::new(),
+            },
+            fingerprint: 0,
+        }
+    }
+
+    /// A 20 × 16 image of smooth gradients and a checker.
+    fn hazy(w: usize, h: usize) -> crate::image::RgbImage {
+        let mut img = crate::image::RgbImage::new(crate::image::ImageSize::new(w, h));
+        for v in 0..h {
+            for u in 0..w {
+                let p = img.pixel_mut(u, v);
+                p[0] = (120 + 5 * u + 40 * ((u / 3 + v / 3) % 2)) as u8;
+                p[1] = (150 + 4 * v) as u8;
+                p[2] = (200 - 2 * u) as u8;
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn the_coarse_parts_give_back_their_own_restoration() {
+        // random heads (no prior: the residual and transmission are not zero-initialised)
+        let d = dehazer(NetConfig {
+            airlight: Airlight::DarkChannel,
+            ..tiny()
+        });
+        let img = hazy(20, 16);
+        let c = d.run_coarse(&img);
+        assert_eq!(c.dehazed, d.run(&img));
+        let same = c
+            .finer(&img)
+            .expect("a physics model with a given airlight");
+        let worst = same
+            .restored
+            .data()
+            .iter()
+            .zip(c.dehazed.restored.data())
+            .map(|(a, b)| (i16::from(*a) - i16::from(*b)).abs())
+            .max()
+            .unwrap();
+        // J = (I − A) / t̂ + A + δ at the same scale: the 8-bit rounding alone
+        assert!(worst <= 1, "largest difference {worst} (8-bit)");
+        assert_eq!(same.attention, c.dehazed.attention);
+        // a learned airlight is not known per frame: no finer restoration
+        assert!(dehazer(tiny()).run_coarse(&img).finer(&img).is_none());
+    }
+
+    #[test]
+    fn a_finer_image_is_restored_with_the_coarse_transmission_and_residual() {
+        let size = crate::image::ImageSize::new(4, 3);
+        let constant = |x: f32| {
+            let mut m = crate::image::FloatMap::new(size);
+            m.data_mut().iter_mut().for_each(|v| *v = x);
+            m
+        };
+        let mut transmission = constant(0.5);
+        // t̂ from 0.5 to 0.7 across the top row's first two pixels
+        transmission.set(1, 0, 0.7);
+        let mut attention = constant(0.3);
+        attention.set(1, 0, 0.5);
+        let c = Coarse {
+            dehazed: crate::attention::Dehazed {
+                restored: crate::image::RgbImage::new(size),
+                attention,
+                airlight: [0.0; 3],
+            },
+            airlight: [0.8, 0.8, 0.8],
+            parts: Some(Parts {
+                transmission,
+                residual: [constant(0.0), constant(0.02), constant(-0.02)],
+            }),
+        };
+        let fine = hazy(8, 6);
+        let r = c.finer(&fine).unwrap();
+        // pixel (2, 0) of the fine image sits at x = 2.5 / 2 − 0.5 = 0.75 of the coarse
+        // row, y clamped to 0: t̂ = 0.5 + 0.75 · 0.2 = 0.65, attention 0.45
+        let t = 0.65f32;
+        for (ch, dl) in [0.0f32, 0.02, -0.02].into_iter().enumerate() {
+            let i = f32::from(fine.pixel(2, 0)[ch]) / 255.0;
+            let want = (((i - 0.8) / t + 0.8 + dl).clamp(0.0, 1.0) * 255.0).round();
+            assert!(
+                (f32::from(r.restored.pixel(2, 0)[ch]) - want).abs() <= 1.0,
+                "channel {ch}: {} against {want}",
+                r.restored.pixel(2, 0)[ch]
+            );
+        }
+        assert!((r.attention.get(2, 0) - 0.45).abs() < 1e-6);
+        // a pixel of the far corner: the edge clamped, t̂ 0.5
+        let i = f32::from(fine.pixel(7, 5)[0]) / 255.0;
+        let want = (((i - 0.8) / 0.5 + 0.8).clamp(0.0, 1.0) * 255.0).round();
+        assert!((f32::from(r.restored.pixel(7, 5)[0]) - want).abs() <= 1.0);
+        // sizes that are not an integer multiple of the coarse one
+        assert!(c.finer(&hazy(9, 6)).is_none());
+        assert!(c.finer(&hazy(8, 7)).is_none());
     }
 
     #[test]

@@ -96,6 +96,12 @@ pub struct Args {
     /// colours against the mesh's vertex colours (docs/results.md, "Session 25").
     #[arg(long)]
     no_colour_check: bool,
+    /// Two-stage students: restore the frame with a pass of the dehazing network at each
+    /// stage's scale, instead of once at the localiser's, the crop stage's finer image
+    /// then restored from that pass's transmission and residual (docs/benchmarks.md,
+    /// "Session 34").
+    #[arg(long)]
+    dehaze_per_stage: bool,
     /// Output CSV.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -206,6 +212,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         pred.recrop = args.recrop as usize;
     }
     pred.colour_check = !args.no_colour_check;
+    pred.dehaze_once = !args.dehaze_per_stage;
     if args.oracle_centres {
         if pred.localiser.is_none() {
             anyhow::bail!("--oracle-centres needs a two-stage model (with a localiser)");
@@ -462,6 +469,7 @@ pub fn run(args: Args, ui: Ui) -> anyhow::Result<Status> {
         "passes": pred.passes,
         "recrop": pred.recrop,
         "colour_check": pred.colour_check && pred.localiser.is_some(),
+        "dehaze_once": pred.dehaze_once && pred.localiser.is_some() && pred.info.is_student(),
         "objects": pred.info.objects,
         "dehaze": pred.info.dehaze,
         "variant": {

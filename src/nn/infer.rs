@@ -5,6 +5,7 @@ use super::data::{self, ColouredSurface, ObjectSet};
 use super::model::{self, ModelInfo};
 use super::net::PoseNet;
 use super::voting::{kabsch, mean_shift, ransac_kabsch, robust_kabsch, MeanShiftConfig};
+use crate::attention::net::Coarse;
 use crate::attention::Restorer;
 use crate::dataset::{Dataset, FrameRef};
 use crate::error::{Error, Result};
@@ -139,6 +140,11 @@ pub struct Predictor {
     /// under which the fragment head finds the points' fragments most likely, see
     /// [`vote`]).
     pub fit_fragments: bool,
+    /// Two-stage students: restore each frame once, at the localiser's scale, and the
+    /// crop stage's finer image from that restoration's transmission and residual
+    /// ([`Coarse::finer`]) instead of a second pass of the dehazing network (`ra6d infer
+    /// --dehaze-per-stage` turns it off).
+    pub dehaze_once: bool,
     /// Whose frames to read: `None`, the model's own (students aerosol, teachers clean).
     /// A plain BOP dataset has one set of frames, read whatever this says.
     pub condition: Option<crate::dataset::Condition>,
@@ -235,6 +241,7 @@ impl Predictor {
             colour_check: true,
             fit_coords: false,
             fit_fragments: false,
+            dehaze_once: true,
             condition: None,
         })
         .map(|mut p| {
@@ -305,8 +312,27 @@ impl Predictor {
         })
     }
 
+    /// Whether this model's second stage restores the frame from its localiser's
+    /// restoration rather than with a second pass of the dehazing network: both stages
+    /// use the same learned dehazer and [`Predictor::dehaze_once`] is on.
+    fn shares_dehazing(&self, loc: &Predictor) -> bool {
+        self.dehaze_once
+            && match (&self.dehaze, &loc.dehaze) {
+                (Some(a @ Restorer::Net(_)), Some(b)) => a.fingerprint() == b.fingerprint(),
+                _ => false,
+            }
+    }
+
     /// The network view of a frame at this model's image scale (students: dehazed).
-    fn view(&self, raw: &RawFrame, t: &mut StageTimes) -> Result<data::View> {
+    /// With `shared`, the two stages restore the frame once: an empty slot is filled
+    /// with this scale's restoration (the localiser's, the coarser), a filled one gives
+    /// this scale's from it ([`Coarse::finer`]) where it can.
+    fn view(
+        &self,
+        raw: &RawFrame,
+        t: &mut StageTimes,
+        shared: Option<&mut Option<Coarse>>,
+    ) -> Result<data::View> {
         let mut v = data::View {
             depth: raw.depth.clone(),
             image: data::network_image(&raw.rgb, self.info.net.image_scale),
@@ -315,7 +341,18 @@ impl Predictor {
         if self.info.is_student() {
             if let Some(dh) = &self.dehaze {
                 let td = Instant::now();
-                let d = dh.run(&v.image);
+                let d = match (shared, dh) {
+                    (Some(slot), Restorer::Net(n)) => match slot {
+                        Some(c) => c.finer(&v.image).unwrap_or_else(|| dh.run(&v.image)),
+                        None => {
+                            let c = n.run_coarse(&v.image);
+                            let d = c.dehazed.clone();
+                            *slot = Some(c);
+                            d
+                        }
+                    },
+                    _ => dh.run(&v.image),
+                };
                 t.dehaze_ms += td.elapsed().as_secs_f64() * 1e3;
                 if !self.info.train.variant.no_dehaze {
                     v.image = d.restored;
@@ -351,13 +388,15 @@ impl Predictor {
         let mut rng = data::rng_for(seed, u64::from(f.scene.id), u64::from(f.im_id));
         let dets = match &self.localiser {
             None => {
-                let view = self.view(&raw, &mut t)?;
+                let view = self.view(&raw, &mut t, None)?;
                 self.predict_whole(&view, &k, &mut rng, &mut t, 1)
             }
             Some(loc) => {
                 // first stage: the localiser on the whole frame
                 let tl = Instant::now();
-                let mut lview = loc.view(&raw, &mut t)?;
+                let mut coarse = None;
+                let share = self.shares_dehazing(loc);
+                let mut lview = loc.view(&raw, &mut t, share.then_some(&mut coarse))?;
                 let filled;
                 let raw = match &self.fill {
                     Some(fl) => {
@@ -388,7 +427,7 @@ impl Predictor {
                 };
                 t.localise_ms = tl.elapsed().as_secs_f64() * 1e3 - td;
                 // second stage: a metric crop around each localised object
-                let view = self.view(raw, &mut t)?;
+                let view = self.view(raw, &mut t, share.then_some(&mut coarse))?;
                 let mut found = found;
                 let mut dets = self.zoom_in(&view, &raw.rgb, &k, &found, &mut rng, &mut t);
                 for _ in 0..self.recrop {
@@ -840,7 +879,9 @@ impl Predictor {
         let (labels, _) = data::read_labels(f, &gt, &self.objects, raw.depth.size())?;
         let mut t = StageTimes::default();
         let mut rng = data::rng_for(seed, u64::from(f.scene.id), u64::from(f.im_id));
-        let lview = loc.view(&raw, &mut t)?;
+        let mut coarse = None;
+        let share = self.shares_dehazing(loc);
+        let lview = loc.view(&raw, &mut t, share.then_some(&mut coarse))?;
         let mut probe = Vec::new();
         let found = loc.predict_whole_probed(
             &lview,
@@ -851,7 +892,7 @@ impl Predictor {
             Some(&mut probe),
             self.candidates,
         );
-        let view = self.view(&raw, &mut t)?;
+        let view = self.view(&raw, &mut t, share.then_some(&mut coarse))?;
         let mut all = std::collections::BTreeMap::new();
         for (j, e) in gt.iter().enumerate() {
             let Some(cls) = self.objects.class_of(e.obj_id) else {

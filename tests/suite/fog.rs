@@ -413,4 +413,11 @@ fn sensor_frame_commands_run_on_a_plain_dataset_and_record_the_condition() {
         serde_json::from_str(&std::fs::read_to_string(t.path().join("p.csv.json")).unwrap())
             .unwrap();
     assert_eq!(side["method"], "RA6D on real steam");
+    // the two stages share one pass of the dehazing network unless told otherwise
+    assert_eq!(side["dehaze_once"], true);
+    run(&["--condition", "aerosol", "--dehaze-per-stage"]);
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(t.path().join("p.csv.json")).unwrap())
+            .unwrap();
+    assert_eq!(side["dehaze_once"], false);
 }
