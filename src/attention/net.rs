@@ -944,12 +944,17 @@ impl Dehazer {
     /// Restores one image: restored RGB and attention map. The image is padded by edge
     /// replication to a multiple of 4 and cropped back.
     pub fn run(&self, img: &crate::image::RgbImage) -> super::Dehazed {
-        self.run_coarse(img).dehazed
+        self.restore(img, false).dehazed
     }
 
     /// [`Dehazer::run`], keeping what a finer image of the same frame can be restored
     /// with ([`Coarse::finer`]): the physics output's transmission, airlight and residual.
     pub fn run_coarse(&self, img: &crate::image::RgbImage) -> Coarse {
+        self.restore(img, true)
+    }
+
+    /// The restoration, and with `keep_parts` its physics parts.
+    fn restore(&self, img: &crate::image::RgbImage, keep_parts: bool) -> Coarse {
         let (w, h) = (img.width(), img.height());
         let (pw, ph) = (w.div_ceil(4) * 4, h.div_ceil(4) * 4);
         let mut x = vec![0f32; 3 * pw * ph];
@@ -961,7 +966,8 @@ impl Dehazer {
                 }
             }
         }
-        let t = Tensor::<4>::from_data(TensorData::new(x.clone(), [1, 3, ph, pw]), &self.dev);
+        let input = if keep_parts { x.clone() } else { Vec::new() };
+        let t = Tensor::<4>::from_data(TensorData::new(x, [1, 3, ph, pw]), &self.dev);
         let physics = self.info.net.output == Output::Physics;
         let a = super::priors::dark_channel_airlight(img);
         let given_air = physics && self.info.net.airlight == Airlight::DarkChannel;
@@ -991,7 +997,7 @@ impl Dehazer {
         };
         let r = host(o.restored);
         let m = host(o.attention);
-        let tr = o.transmission.map(host);
+        let tr = o.transmission.filter(|_| keep_parts).map(host);
         let size = img.size();
         let mut restored = crate::image::RgbImage::new(size);
         let mut attention = crate::image::FloatMap::new(size);
@@ -1018,7 +1024,7 @@ impl Dehazer {
                         transmission.set(u, v, tv);
                         for (c, res) in residual.iter_mut().enumerate() {
                             let i = (c * ph + v) * pw + u;
-                            res.set(u, v, r[i] - (x[i] - a[c]) / tv - a[c]);
+                            res.set(u, v, r[i] - (input[i] - a[c]) / tv - a[c]);
                         }
                     }
                 }
@@ -1057,18 +1063,33 @@ struct Parts {
     residual: [crate::image::FloatMap; 3],
 }
 
-/// Bilinear sample of `map` at the centre of pixel `(u, v)` of an image `f` times finer
-/// (pixel centres aligned, edges clamped).
-fn sample_finer(map: &crate::image::FloatMap, f: f32, u: usize, v: usize) -> f32 {
-    let (w, h) = (map.width(), map.height());
-    let x = ((u as f32 + 0.5) / f - 0.5).clamp(0.0, (w - 1) as f32);
-    let y = ((v as f32 + 0.5) / f - 0.5).clamp(0.0, (h - 1) as f32);
-    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
-    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
-    let (ax, ay) = (x - x0 as f32, y - y0 as f32);
-    let top = map.get(x0, y0) * (1.0 - ax) + map.get(x1, y0) * ax;
-    let bottom = map.get(x0, y1) * (1.0 - ax) + map.get(x1, y1) * ax;
-    top * (1.0 - ay) + bottom * ay
+/// Where the centre of pixel `(u, v)` of an image `f` times finer falls on a `w × h` map
+/// (pixel centres aligned, edges clamped): the corners and weights of a bilinear sample,
+/// computed once for the several maps sampled there.
+struct Bilinear {
+    x: [usize; 2],
+    y: [usize; 2],
+    ax: f32,
+    ay: f32,
+}
+
+impl Bilinear {
+    fn at(w: usize, h: usize, f: f32, u: usize, v: usize) -> Self {
+        let x = ((u as f32 + 0.5) / f - 0.5).clamp(0.0, (w - 1) as f32);
+        let y = ((v as f32 + 0.5) / f - 0.5).clamp(0.0, (h - 1) as f32);
+        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+        Bilinear {
+            x: [x0, (x0 + 1).min(w - 1)],
+            y: [y0, (y0 + 1).min(h - 1)],
+            ax: x - x0 as f32,
+            ay: y - y0 as f32,
+        }
+    }
+
+    fn sample(&self, map: &crate::image::FloatMap) -> f32 {
+        let row = |y| map.get(self.x[0], y) * (1.0 - self.ax) + map.get(self.x[1], y) * self.ax;
+        row(self.y[0]) * (1.0 - self.ay) + row(self.y[1]) * self.ay
+    }
 }
 
 impl Coarse {
@@ -1095,20 +1116,17 @@ impl Coarse {
         let mut attention = crate::image::FloatMap::new(size);
         for v in 0..fine.height() {
             for u in 0..fine.width() {
-                let t = sample_finer(&parts.transmission, ff, u, v);
+                let at = Bilinear::at(cw, ch, ff, u, v);
+                let t = at.sample(&parts.transmission);
                 let src: [u8; 3] = [0, 1, 2].map(|c| fine.pixel(u, v)[c]);
                 let p = restored.pixel_mut(u, v);
                 for c in 0..3 {
                     let a = self.airlight[c];
-                    let d = sample_finer(&parts.residual[c], ff, u, v);
+                    let d = at.sample(&parts.residual[c]);
                     let j = (f32::from(src[c]) / 255.0 - a) / t + a + d;
                     p[c] = (j.clamp(0.0, 1.0) * 255.0).round() as u8;
                 }
-                attention.set(
-                    u,
-                    v,
-                    sample_finer(&self.dehazed.attention, ff, u, v).clamp(0.0, 1.0),
-                );
+                attention.set(u, v, at.sample(&self.dehazed.attention).clamp(0.0, 1.0));
             }
         }
         Some(super::Dehazed {
